@@ -1,0 +1,1 @@
+"""LAMMPS input templates of pyspam (installed as ``pyspam.lammps_inputs``)."""

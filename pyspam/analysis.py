@@ -1,0 +1,348 @@
+"""Analysis layer: SPAM fields, energies and entropies of a frame, and the MDAnalysis driver.
+
+Per frame, with Lucy's weight ``w`` (paper Secs. II and IV; sums include the self term ``j = i``)::
+
+    rho_i   = m sum_j w_ij                          smooth-particle density
+    e_i     = (D^2 / 2m) rho_i                      internal energy per mass, P = (D^2/2m) rho^2
+    <v>_i   = sum_j m w_ij v_j / rho_i              local mean velocity
+    <v^2>_i = sum_j m w_ij v_j.v_j / rho_i
+    S_lab   = mean_i ln[(e_i + v_i^2/2) / rho_i]                       (per particle, units of k)
+    S_lag   = mean_i ln[(e_i + (<v^2>_i - |<v>_i|^2)/2) / rho_i]
+    S_grid  = 1/(N m) sum_g rho_g ln{[e_g + (<v^2>_g - |<v>_g|^2)/2] / rho_g} dA
+    S_gibbs = ln[(V/N)(K/N)]
+
+with the grid fields rho_g = m sum_i w_ig, (rho v)_g = m sum_i v_i w_ig, (rho v.v)_g likewise, on a
+regular periodic grid of points ``(k + 1/2) * spacing`` from the box's lower corner. The seed's printed
+S_grid has a leading minus sign and misplaced parentheses; the reading above is the one that makes
+S_grid equal S_lag on a uniform state (tested).
+
+Positions are taken relative to the box's lower corner (MDAnalysis shifts a LAMMPS dump's box to the
+origin; callers with LAMMPS's own arrays subtract ``box_lo``). All sums are in float64 whatever the
+input precision. Particle pairs come from :class:`scipy.spatial.cKDTree` with periodic ``boxsize``
+(about 8x faster than MDAnalysis's FastNS on a dense 65536-particle frame, measured); the minimum
+image is therefore unique only for boxes wider than ``2h``, which is checked.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+
+import numpy as np
+from MDAnalysis.analysis.base import AnalysisBase, Results
+from scipy.spatial import cKDTree
+
+from .errors import DumpError, ParameterError, PyspamError
+from .kernels import Lucy
+
+#: per-frame quantities written as the ``series`` group of results.h5 (an interface: keep names)
+SERIES = ("step", "time", "t_over_tau", "S_lab", "S_lag", "S_grid", "S_gibbs", "E_total",
+          "E_internal", "K_lab", "K_comoving", "pairs_per_particle", "energy_error")
+
+
+def wrap(x, box):
+    """Positions wrapped into ``[0, box)`` (``(-1e-17) % L == L`` in floating point is mended)."""
+    x = np.mod(np.asarray(x, dtype=np.float64), box)
+    x[x >= box] = 0.0
+    return x
+
+
+def check_box(box, h: float) -> np.ndarray:
+    """Return ``box`` as float64 (2,) if both sides exceed ``2h``, else raise ParameterError."""
+    box = np.asarray(box, dtype=np.float64)[:2]
+    if not np.all(np.isfinite(box)) or np.any(box <= 2.0 * h):
+        raise ParameterError("box", f"wider than 2h = {2 * h:g} in x and y", tuple(box.tolist()))
+    return box
+
+
+def particle_pairs(x, box, cutoff: float):
+    """All pairs i < j closer than ``cutoff`` (periodic), with float64 minimum-image geometry.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, 2)
+        Positions in ``[0, box)``.
+    box : ndarray, shape (2,)
+        Box sides, each wider than ``2 * cutoff``.
+
+    Returns
+    -------
+    i, j : ndarray of int, shape (M,)
+    dx : ndarray, shape (M, 2)
+        ``x_i - x_j``, minimum image.
+    r : ndarray, shape (M,)
+    """
+    tree = cKDTree(x, boxsize=box)
+    pairs = tree.query_pairs(cutoff, output_type="ndarray")
+    i, j = pairs[:, 0], pairs[:, 1]
+    dx = x[i] - x[j]
+    dx -= box * np.rint(dx / box)
+    r = np.sqrt(np.einsum("ij,ij->i", dx, dx))
+    keep = r < cutoff
+    return i[keep], j[keep], dx[keep], r[keep]
+
+
+def particle_fields(x, v, box, kernel: Lucy, m: float = 1.0):
+    """Smooth-particle density, local mean velocity and mean square speed at every particle.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, 2)
+        Positions relative to the box's lower corner (any precision; computed in float64).
+    v : ndarray, shape (N, 2)
+        Velocities.
+    box : array_like, shape (2,)
+        Periodic box sides, each wider than ``2h``.
+    kernel : Lucy
+    m : float
+        Particle mass.
+
+    Returns
+    -------
+    dict
+        ``rho`` (N,), ``v_mean`` (N, 2) = <v>_i, ``v2_mean`` (N,) = <v^2>_i, ``n_pairs`` (pairs with
+        r < h).
+    """
+    box = check_box(box, kernel.h)
+    x = wrap(x, box)
+    v = np.asarray(v, dtype=np.float64)[:, :2]
+    n = len(x)
+    i, j, _, r = particle_pairs(x, box, kernel.h)
+    w = kernel.w(r)
+    w0 = kernel.w0
+
+    def pair_sum(fi, fj):
+        """sum_j w_ij f_j, self term included: f_i w0 + sum over pairs in both directions."""
+        return fi * w0 + np.bincount(i, w * fj[j], n) + np.bincount(j, w * fi[i], n)
+
+    ones = np.ones(n)
+    rho = m * pair_sum(ones, ones)
+    v2 = np.einsum("ij,ij->i", v, v)
+    v_mean = np.empty((n, 2))
+    for c in range(2):
+        v_mean[:, c] = m * pair_sum(v[:, c], v[:, c]) / rho
+    v2_mean = m * pair_sum(v2, v2) / rho
+    return {"rho": rho, "v_mean": v_mean, "v2_mean": v2_mean, "v2": v2,
+            "n_pairs": int(np.count_nonzero(r < kernel.h))}
+
+
+def grid_shape(box, spacing: float) -> tuple[int, int]:
+    """Number of grid points in x and y: the box side over ``spacing``, rounded, at least 1."""
+    return tuple(max(1, int(round(float(b) / spacing))) for b in np.asarray(box)[:2])
+
+
+def grid_fields(x, v, box, kernel: Lucy, spacing: float, m: float = 1.0):
+    """Grid fields rho_g, (rho v)_g, (rho v.v)_g on the periodic grid (paper Sec. IV).
+
+    Grid points sit at ``(k + 1/2) * dg`` from the lower corner, ``dg = box / n`` with
+    ``n = round(box / spacing)``. Each particle adds to every grid point within ``h`` (all periodic
+    images), by a stencil of grid offsets around its cell.
+
+    Returns
+    -------
+    dict
+        ``rho`` (nx, ny), ``rho_v`` (nx, ny, 2), ``rho_v2`` (nx, ny), ``dA``, ``shape``.
+    """
+    box = np.asarray(box, dtype=np.float64)[:2]
+    x = wrap(x, box)
+    v = np.asarray(v, dtype=np.float64)[:, :2]
+    nx, ny = grid_shape(box, spacing)
+    dg = box / (nx, ny)
+    v2 = np.einsum("ij,ij->i", v, v)
+    k0 = np.floor(x / dg - 0.5).astype(np.int64)  # grid point just below each particle
+    reach = np.ceil(kernel.h / dg).astype(int) + 1
+    acc = np.zeros((4, nx * ny))
+    for a in range(-reach[0] + 1, reach[0] + 1):
+        kx = k0[:, 0] + a
+        ddx = x[:, 0] - (kx + 0.5) * dg[0]
+        for b in range(-reach[1] + 1, reach[1] + 1):
+            ky = k0[:, 1] + b
+            ddy = x[:, 1] - (ky + 0.5) * dg[1]
+            r2 = ddx * ddx + ddy * ddy
+            near = np.flatnonzero(r2 < kernel.h**2)
+            if near.size == 0:
+                continue
+            w = kernel.w(np.sqrt(r2[near]))
+            g = (kx[near] % nx) * ny + ky[near] % ny
+            acc[0] += np.bincount(g, w, nx * ny)
+            acc[1] += np.bincount(g, w * v[near, 0], nx * ny)
+            acc[2] += np.bincount(g, w * v[near, 1], nx * ny)
+            acc[3] += np.bincount(g, w * v2[near], nx * ny)
+    acc *= m
+    return {"rho": acc[0].reshape(nx, ny), "rho_v": np.stack([acc[1], acc[2]], -1).reshape(nx, ny, 2),
+            "rho_v2": acc[3].reshape(nx, ny), "dA": float(dg[0] * dg[1]), "shape": (nx, ny)}
+
+
+def grid_entropy(fields: dict, n: int, m: float = 1.0, D: float = 1.0) -> float:
+    """S_grid per particle (units of k) from :func:`grid_fields`; empty grid points add nothing."""
+    rho = fields["rho"]
+    full = rho > 0.0
+    rg = rho[full]
+    v_mean = fields["rho_v"][full] / rg[:, None]
+    var = fields["rho_v2"][full] / rg - np.einsum("ij,ij->i", v_mean, v_mean)
+    e = D**2 * rg / (2.0 * m)
+    return float(np.sum(rg * np.log((e + 0.5 * var) / rg)) * fields["dA"] / (n * m))
+
+
+def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, D: float = 1.0,
+                     grid_spacing: float | None = 1.0) -> dict:
+    """Energies and entropies of one frame (the per-frame part of :data:`SERIES`).
+
+    Parameters
+    ----------
+    x, v : ndarray, shape (N, 2) or (N, 3)
+        Positions relative to the box's lower corner, and velocities (extra z columns ignored).
+    box : array_like, shape (>= 2,)
+        Periodic box sides.
+    kernel : Lucy
+    m, D : float
+    grid_spacing : float or None
+        Spacing of the grid for S_grid; ``None`` leaves S_grid as NaN.
+    """
+    x = np.asarray(x, dtype=np.float64)[:, :2]
+    v = np.asarray(v, dtype=np.float64)[:, :2]
+    box = np.asarray(box, dtype=np.float64)[:2]
+    n = len(x)
+    f = particle_fields(x, v, box, kernel, m)
+    rho = f["rho"]
+    e = D**2 * rho / (2.0 * m)
+    var = f["v2_mean"] - np.einsum("ij,ij->i", f["v_mean"], f["v_mean"])
+    K_lab = 0.5 * m * float(np.sum(f["v2"]))
+    out = {
+        "S_lab": float(np.mean(np.log((e + 0.5 * f["v2"]) / rho))),
+        "S_lag": float(np.mean(np.log((e + 0.5 * var) / rho))),
+        "E_internal": float(m * np.sum(e)),
+        "K_lab": K_lab,
+        "K_comoving": 0.5 * m * float(np.sum(var)),
+        "pairs_per_particle": f["n_pairs"] / n,
+    }
+    out["E_total"] = out["E_internal"] + K_lab
+    with np.errstate(divide="ignore"):
+        out["S_gibbs"] = float(np.log(box[0] * box[1] / n * K_lab / n))
+    if grid_spacing is None:
+        out["S_grid"] = math.nan
+    else:
+        out["S_grid"] = grid_entropy(grid_fields(x, v, box, kernel, grid_spacing, m), n, m, D)
+    return out
+
+
+class SPAMAnalysis(AnalysisBase):
+    """SPAM densities, energies and entropies of every frame of a trajectory with velocities.
+
+    Works on any MDAnalysis Universe whose trajectory has velocities and an orthorhombic periodic box
+    (z ignored: a 2D system in the xy plane). The per-frame formulas are those of
+    :func:`frame_quantities` (module docstring). ``run(verbose=True)`` shows MDAnalysis's progress bar.
+
+    Parameters
+    ----------
+    atomgroup : MDAnalysis.AtomGroup
+        The particles (usually ``universe.atoms``).
+    kernel : Lucy
+    m, D : float
+        Particle mass and the equation-of-state constant of P = (D^2/2m) rho^2.
+    grid_spacing : float or None
+        Grid spacing for S_grid, or None for no grid.
+    tau : float, optional
+        Sound-traversal time used for ``t_over_tau`` (NaN if not given).
+
+    Attributes
+    ----------
+    results.<name> : ndarray, shape (n_frames,)
+        One array per name in :data:`SERIES`.
+    """
+
+    def __init__(self, atomgroup, kernel: Lucy, m: float = 1.0, D: float = 1.0,
+                 grid_spacing: float | None = 1.0, tau: float | None = None, **kwargs):
+        super().__init__(atomgroup.universe.trajectory, **kwargs)
+        self._ag = atomgroup
+        self.kernel, self.m, self.D = kernel, m, D
+        self.grid_spacing, self.tau = grid_spacing, tau
+
+    def _prepare(self):
+        self._rows = {k: np.full(self.n_frames, np.nan) for k in SERIES}
+
+    def _single_frame(self):
+        ts = self._ts
+        if not ts.has_velocities:
+            raise DumpError(f"frame {ts.frame} has no velocities (the analysis needs vx, vy)")
+        q = frame_quantities(self._ag.positions, self._ag.velocities, ts.dimensions[:2],
+                             self.kernel, self.m, self.D, self.grid_spacing)
+        row = self._frame_index
+        for k, val in q.items():
+            self._rows[k][row] = val
+        self._rows["step"][row] = ts.data.get("step", ts.frame)
+        self._rows["time"][row] = ts.time
+
+    def _conclude(self):
+        rows = self._rows
+        rows["t_over_tau"] = rows["time"] / self.tau if self.tau else np.full(self.n_frames, np.nan)
+        rows["energy_error"] = (rows["E_total"] - rows["E_total"][0]) / rows["E_total"][0]
+        rows["step"] = rows["step"].astype(np.int64)
+        for k in SERIES:
+            self.results[k] = rows[k]
+
+
+def open_dump(path, dt: float = 1.0):
+    """Open a LAMMPS text dump as an MDAnalysis Universe, checking it is complete and usable.
+
+    The dump needs columns ``id``, ``x y z`` and ``vx vy vz`` (MDAnalysis's reader needs z and vz
+    even in 2D), in any order, other columns ignored, atoms in any order (the reader sorts by id).
+
+    Parameters
+    ----------
+    path : path
+    dt : float
+        MD time step, so that frame times are ``step * dt``.
+
+    Raises
+    ------
+    DumpError
+        Missing or empty file, a truncated last frame, missing columns, or unreadable values.
+    """
+    import MDAnalysis as mda
+
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise DumpError(f"dump: no such file {path!r}")
+    with open(path, "rb") as fh:
+        head = [fh.readline() for _ in range(9)]
+        fh.seek(0)
+        n_lines = sum(chunk.count(b"\n") for chunk in iter(lambda: fh.read(1 << 20), b""))
+    if not head[0].startswith(b"ITEM: TIMESTEP"):
+        raise DumpError(f"dump: {path!r} is not a LAMMPS text dump (no 'ITEM: TIMESTEP' header)")
+    try:
+        n_atoms = int(head[3])
+    except ValueError:
+        raise DumpError(f"dump: {path!r} has no atom count in its header") from None
+    cols = head[8].decode(errors="replace").split()[2:]
+    missing = [c for c in ("id", "x", "y", "z", "vx", "vy", "vz") if c not in cols]
+    if missing:
+        raise DumpError(f"dump: {path!r} lacks column(s) {' '.join(missing)}; the analysis needs "
+                        "id, x, y, vx, vy, and MDAnalysis's reader also z and vz, even in 2D")
+    per_frame = n_atoms + 9
+    if n_atoms < 1 or n_lines % per_frame:
+        raise DumpError(f"dump: {path!r} is truncated: {n_lines} lines is not a whole number of "
+                        f"frames of {per_frame} lines ({n_lines // per_frame} complete)")
+    try:
+        with warnings.catch_warnings():  # a dump has no masses or types: the guesses are not used
+            warnings.filterwarnings("ignore", "Guessed all Masses", UserWarning)
+            warnings.filterwarnings("ignore", "Set all atom types", UserWarning)
+            u = mda.Universe(path, format="LAMMPSDUMP", topology_format="LAMMPSDUMP", dt=dt)
+    except Exception as exc:
+        raise DumpError(f"dump: cannot read {path!r}: {' '.join(str(exc).split())}") from None
+    return u
+
+
+def analyze_universe(universe, kernel: Lucy, m: float = 1.0, D: float = 1.0,
+                     grid_spacing: float | None = 1.0, tau: float | None = None,
+                     verbose: bool = False) -> Results:
+    """Run :class:`SPAMAnalysis` over a whole Universe and return its ``results``."""
+    ana = SPAMAnalysis(universe.atoms, kernel, m, D, grid_spacing, tau)
+    try:
+        ana.run(verbose=verbose)
+    except PyspamError:
+        raise
+    except (ValueError, IndexError, EOFError) as exc:
+        raise DumpError(f"dump: unreadable frame: {' '.join(str(exc).split())}") from None
+    return ana.results

@@ -1,0 +1,136 @@
+"""Command-line layer: ``pyspam expand`` and ``pyspam analyze``.
+
+Every user error becomes one line on stderr (``pyspam <command>: <message>``) and exit status 2,
+with no traceback and nothing overwritten; a run that fails on its way (a LAMMPS error) exits 1 with
+LAMMPS's own message and says what the run directory kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+
+from .errors import LammpsError, ParameterError, PyspamError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``error: ...``, exit status 2)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: {message}\n")
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+
+
+def _integer(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+
+
+def _grid(text: str):
+    return None if text.strip().lower() == "off" else _number(text)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="pyspam", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    e = sub.add_parser("expand", help="run the confined free expansion (LAMMPS) and analyse it",
+                       description="Confined free expansion of Hoover and Posch (Secs. III-IV): "
+                       "an L x L lattice in a periodic 2L x 2L box, run by LAMMPS, analysed by "
+                       "MDAnalysis, results in DIR/results.h5.")
+    e.add_argument("--side", type=_integer, default=64, help="lattice side L, N = L^2 (default 64)")
+    e.add_argument("--h", type=_number, default=6.0, help="Lucy kernel range (default 6)")
+    e.add_argument("--dt", type=_number, default=0.05, help="time step (default 0.05)")
+    e.add_argument("--t-end", type=_number, default=2.0,
+                   help="run length in sound-traversal times tau = 2L/c0 (default 2)")
+    e.add_argument("--frames", type=_integer, default=41,
+                   help="frames dumped and analysed, t = 0 included (default 41)")
+    e.add_argument("--seed", type=_integer, default=1, help="seed of the random velocities")
+    e.add_argument("--grid", type=_grid, default=1.0, metavar="SPACING|off",
+                   help="grid spacing for S_grid, or off (default 1)")
+    e.add_argument("--out", default=None, metavar="DIR",
+                   help="run directory (default: a new runs/expand-L<side>-NNN)")
+    e.add_argument("--force", action="store_true", help="overwrite the outputs of a previous run")
+    e.add_argument("--quiet", action="store_true", help="no progress bars")
+
+    a = sub.add_parser("analyze", help="analyse a LAMMPS text dump (id, x, y, z, vx, vy, vz)",
+                       description="SPAM densities, energies and entropies of every frame of a "
+                       "LAMMPS text dump, written to an HDF5 file.")
+    a.add_argument("dump", help="LAMMPS text dump with id, x, y, z, vx, vy, vz in any order")
+    a.add_argument("--h", type=_number, default=6.0, help="Lucy kernel range (default 6)")
+    a.add_argument("--dt", type=_number, default=0.05, help="MD time step of the dump (default 0.05)")
+    a.add_argument("--tau", type=_number, default=None,
+                   help="time unit of t_over_tau (default: box side / c0, that is 2L/c0)")
+    a.add_argument("--grid", type=_grid, default=1.0, metavar="SPACING|off",
+                   help="grid spacing for S_grid, or off (default 1)")
+    a.add_argument("--out", required=True, metavar="FILE.h5", help="results file to write")
+    a.add_argument("--force", action="store_true", help="overwrite an existing results file")
+    a.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-") if name in {
+        "side", "h", "dt", "t-end", "frames", "seed", "grid", "tau"} else name
+
+
+def _run(args, command_line: str) -> int:
+    from .kernels import check_positive
+    from .runs import analyze, error_report, expand, summary_table
+    from .scenes import FreeExpansion
+
+    if args.command == "expand":
+        scene = FreeExpansion(side=args.side, h=args.h, dt=args.dt, t_end=args.t_end,
+                              frames=args.frames, seed=args.seed, grid=args.grid)
+        report = expand(scene, args.out, force=args.force, verbose=not args.quiet,
+                        command_line=command_line)
+        print(f"run directory: {report.run_dir}  (N = {scene.n}, h = {scene.h:g}, dt = {scene.dt:g}, "
+              f"{scene.steps} steps, tau = {scene.tau:g})")
+    else:
+        h = check_positive("h", args.h)
+        dt = check_positive("dt", args.dt)
+        tau = None if args.tau is None else check_positive("tau", args.tau)
+        grid = None if args.grid is None else check_positive("grid", args.grid)
+        report = analyze(args.dump, args.out, h=h, dt=dt, grid=grid, tau=tau, force=args.force,
+                         verbose=not args.quiet, command_line=command_line)
+        print(f"results: {report.results_file}  (N = {report.attrs['N']})")
+    print(summary_table(report.series))
+    print(error_report(report.attrs))
+    return 0
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    prog = f"pyspam {args.command}"
+    command_line = shlex.join(["pyspam", *argv])
+    try:
+        return _run(args, command_line)
+    except ParameterError as exc:
+        print(f"{prog}: {_flag(exc.name)} must be {exc.allowed}, got {exc.got!r}", file=sys.stderr)
+        return exc.exit_status
+    except LammpsError as exc:
+        run_dir = getattr(exc, "run_dir", None)
+        where = f"; {run_dir} keeps in.lammps, log.lammps and the frames so far" if run_dir else ""
+        print(f"{prog}: {exc}{where}", file=sys.stderr)
+        return exc.exit_status
+    except PyspamError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return exc.exit_status
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

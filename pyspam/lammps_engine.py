@@ -1,0 +1,301 @@
+"""Engine layer, LAMMPS: run the Lucy-potential MD in-process through the LAMMPS Python module.
+
+Data flow: a scene's initial state goes to LAMMPS as a ``read_data`` file, the input is a template
+from ``lammps_inputs/`` filled with validated numbers only (:func:`fill_template`), and every
+command LAMMPS runs is also written, in order, to ``in.lammps`` in the run directory, so that file is
+exactly what ran. LAMMPS writes ``log.lammps`` and the trajectory dump there; file names are fixed
+constants and LAMMPS runs with the run directory as its working directory, so no user-given string
+ever reaches LAMMPS's command parser.
+
+The PyPI ``lammps`` wheel links to ``libmpi.so.12`` from the ``mpich`` wheel but cannot find it on
+its own; :func:`load_lammps` loads it first (see NOTES).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import importlib.metadata
+import importlib.resources
+import math
+import numbers
+import os
+import re
+import string
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import LammpsError, ParameterError, SetupError
+from .table import TableSpec, table_error
+
+INPUT_FILE = "in.lammps"
+LOG_FILE = "log.lammps"
+DATA_FILE = "initial.data"
+TABLE_FILE = "lucy.table"
+TABLE_CHECK_FILE = "table_check.txt"
+DUMP_FILE = "trajectory.lammpstrj"
+
+#: strings allowed into a template: one word of letters, digits and ``_ . -`` (file names we chose,
+#: style names from fixed lists). Anything else (spaces, quotes, ``$``, ``&``, ``#``) is refused.
+_WORD = re.compile(r"[A-Za-z][A-Za-z0-9_.\-]*\Z")
+
+_lammps_class = None
+
+
+def load_lammps():
+    """Return the ``lammps.lammps`` class, with the MPI library it links to loaded first.
+
+    Raises
+    ------
+    SetupError
+        If the ``lammps`` module or ``libmpi.so.12`` cannot be found or loaded; the message says
+        what is missing and how to install it.
+    """
+    global _lammps_class
+    if _lammps_class is not None:
+        return _lammps_class
+    libmpi = None
+    try:
+        for f in importlib.metadata.files("mpich") or ():
+            if str(f).endswith("libmpi.so.12"):
+                libmpi = Path(f.locate()).resolve()
+                break
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    if libmpi is not None:
+        try:
+            ctypes.CDLL(str(libmpi), mode=ctypes.RTLD_GLOBAL)
+        except OSError as exc:
+            raise SetupError(f"cannot load the MPI library {libmpi}: {exc}") from None
+    try:
+        from lammps import lammps
+    except ImportError as exc:
+        raise SetupError(
+            f"the LAMMPS Python module is missing ({exc}); install it with pip install 'lammps[mpi]'"
+        ) from None
+    try:  # a throw-away instance proves the shared library loads
+        probe = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+        probe.close()
+    except OSError as exc:
+        hint = "" if libmpi else " (the mpich wheel is not installed: pip install 'lammps[mpi]')"
+        raise SetupError(f"LAMMPS cannot start: {exc}{hint}") from None
+    _lammps_class = lammps
+    return lammps
+
+
+def lammps_version() -> str:
+    """LAMMPS version as ``YYYYMMDD`` (of the loaded library)."""
+    lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    try:
+        return str(lmp.version())
+    finally:
+        lmp.close()
+
+
+def _format_value(name: str, value) -> str:
+    if isinstance(value, bool):
+        raise TypeError(f"template value {name} is a bool")
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        if not math.isfinite(value):
+            raise ParameterError(name, "a finite number", value)
+        return f"{float(value):.17g}"
+    if isinstance(value, str) and _WORD.match(value):
+        return value
+    raise TypeError(f"template value {name}={value!r} is neither a number nor a plain word")
+
+
+def fill_template(name: str, values: dict) -> list[str]:
+    """Fill the template ``lammps_inputs/<name>.in`` with typed values; return its command lines.
+
+    Only ints, finite floats (written at full precision) and single plain words (pyspam's own file
+    and style names) are accepted, and every ``{slot}`` must be given.
+    """
+    text = importlib.resources.files("pyspam.lammps_inputs").joinpath(f"{name}.in").read_text()
+    slots = {f for _, f, _, _ in string.Formatter().parse(text) if f}
+    missing, extra = slots - values.keys(), values.keys() - slots
+    if missing or extra:
+        raise KeyError(f"template {name}: missing {sorted(missing)}, unknown {sorted(extra)}")
+    filled = text.format(**{k: _format_value(k, v) for k, v in values.items()})
+    return filled.splitlines()
+
+
+@contextlib.contextmanager
+def _working_directory(path: Path):
+    old = Path.cwd()
+    os.chdir(path)
+    try:
+        yield
+    finally:
+        os.chdir(old)
+
+
+class LammpsSession:
+    """One in-process LAMMPS instance working in a run directory.
+
+    Every command sent with :meth:`command` is appended to ``in.lammps`` before LAMMPS runs it. A
+    LAMMPS error becomes a one-line :class:`~pyspam.errors.LammpsError` with LAMMPS's message.
+    Use as a context manager; LAMMPS's working directory is the run directory while it is open.
+    """
+
+    def __init__(self, run_dir, *, threads: int = 1):
+        self.run_dir = Path(run_dir)
+        self._stack = contextlib.ExitStack()
+        self.lmp = None
+        self.threads = threads
+
+    def __enter__(self):
+        lammps = load_lammps()
+        self._stack.enter_context(_working_directory(self.run_dir))
+        self._input = self._stack.enter_context(open(INPUT_FILE, "w"))
+        self.lmp = lammps(cmdargs=["-log", LOG_FILE, "-screen", "none", "-nocite"])
+        self._stack.callback(self.lmp.close)
+        return self
+
+    def __exit__(self, *exc):
+        self._stack.close()
+        return False
+
+    def command(self, line: str) -> None:
+        """Run one LAMMPS command (also recorded in ``in.lammps``)."""
+        self._input.write(line + "\n")
+        self._input.flush()
+        if not line.strip() or line.lstrip().startswith("#"):
+            return
+        try:
+            self.lmp.command(line)
+        except Exception as exc:  # LAMMPS raises a plain Exception("ERROR ...")
+            msg = " ".join(str(exc).split())
+            raise LammpsError(f"LAMMPS error: {msg}") from None
+
+    def commands(self, lines) -> None:
+        for line in lines:
+            self.command(line)
+
+    def thermo(self, keyword: str) -> float:
+        return float(self.lmp.get_thermo(keyword))
+
+    def atoms_by_id(self, name: str, ncols: int = 2) -> np.ndarray:
+        """Per-atom array ``name`` (``"x"``, ``"v"``), local atoms ordered by id, float64 copy."""
+        n = self.lmp.extract_setting("nlocal")
+        ids = np.array(self.lmp.numpy.extract_atom("id")[:n], dtype=np.int64)
+        data = np.array(self.lmp.numpy.extract_atom(name)[:n, :ncols], dtype=np.float64)
+        return data[np.argsort(ids)]
+
+
+def write_data_file(path, x, v, box_lo, box_hi) -> None:
+    """Write a LAMMPS ``atomic`` data file with positions and velocities at full precision.
+
+    Parameters
+    ----------
+    x, v : ndarray, shape (N, 2)
+        Positions (inside the box) and velocities; atom ids are ``1..N`` in row order.
+    box_lo, box_hi : array_like, shape (2,)
+        Box bounds in x and y.
+    """
+    n = len(x)
+    ids = np.arange(1, n + 1)
+    with open(path, "w") as fh:
+        fh.write(f"pyspam initial state\n\n{n} atoms\n1 atom types\n\n")
+        for lo, hi, ax in zip(box_lo, box_hi, "xy"):
+            fh.write(f"{float(lo):.17g} {float(hi):.17g} {ax}lo {ax}hi\n")
+        fh.write("-0.5 0.5 zlo zhi\n\nAtoms # atomic\n\n")
+        np.savetxt(fh, np.column_stack([ids, np.ones(n), x, np.zeros(n)]),
+                   fmt=["%d", "%d", "%.17g", "%.17g", "%.17g"])
+        fh.write("\nVelocities\n\n")
+        np.savetxt(fh, np.column_stack([ids, v, np.zeros(n)]),
+                   fmt=["%d", "%.17g", "%.17g", "%.17g"])
+
+
+@dataclass
+class MDResult:
+    """What a LAMMPS run returns: per-frame thermo (float64), final state, timings, table error."""
+
+    step: np.ndarray
+    pe: np.ndarray
+    ke: np.ndarray
+    press: np.ndarray
+    e_self: float
+    x_final: np.ndarray
+    v_final: np.ndarray
+    table_error: dict
+    wall_md: float
+    wall_setup: float
+    lammps_version: str
+    completed: bool = True
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def E_total(self) -> np.ndarray:
+        """Total SPAM energy per frame: PE + KE + the self terms N m D^2 w(0)/2 (LAMMPS omits them)."""
+        return self.pe + self.ke + self.e_self
+
+    @property
+    def energy_error(self) -> np.ndarray:
+        return (self.E_total - self.E_total[0]) / self.E_total[0]
+
+
+def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec, dt: float,
+                       dump_every: int, frames: int, skin: float = 1.0,
+                       progress=None) -> MDResult:
+    """Run the Lucy MD with velocity Verlet and dump ``frames`` frames, ``dump_every`` steps apart.
+
+    Parameters
+    ----------
+    run_dir : path
+        Existing directory; receives ``in.lammps``, ``log.lammps``, the data, table and dump files.
+    x, v : ndarray, shape (N, 2)
+        Initial positions and velocities (lattice spacings, per time unit m/(D rho0)).
+    box_lo, box_hi : array_like, shape (2,)
+        Periodic box bounds.
+    table : TableSpec
+        The pair table (kernel, m, D, style, size).
+    dt : float
+        Time step.
+    dump_every, frames : int
+        Steps between frames and number of frames (t = 0 included); the run is
+        ``dump_every * (frames - 1)`` steps.
+    skin : float
+        Neighbour-list skin.
+    progress : callable, optional
+        Called as ``progress(frames_done, frames)`` after each frame.
+    """
+    run_dir = Path(run_dir)
+    n = len(x)
+    t0 = time.perf_counter()
+    write_data_file(run_dir / DATA_FILE, x, v, box_lo, box_hi)
+    table.write(run_dir / TABLE_FILE)
+    (run_dir / TABLE_CHECK_FILE).unlink(missing_ok=True)  # pair_write appends to an existing file
+    h = table.kernel.h
+    lines = fill_template("free_expansion", {
+        "data_file": DATA_FILE, "m": table.m, "table_style": table.style, "table_n": table.n,
+        "table_file": TABLE_FILE, "h": h, "check_n": 2 * table.n, "check_lo": table.r_inner,
+        "check_hi": h * (1.0 - 1e-9), "check_file": TABLE_CHECK_FILE, "skin": skin, "dt": dt,
+        "dump_every": dump_every, "dump_file": DUMP_FILE,
+    })
+    rec = {k: [] for k in ("step", "pe", "ke", "press")}
+    wall_md = 0.0
+    with LammpsSession(run_dir) as s:
+        version = str(s.lmp.version())
+        s.commands(lines)
+        terr = table_error(table, run_dir / TABLE_CHECK_FILE)
+        for frame in range(frames):
+            tic = time.perf_counter()
+            s.command("run 0" if frame == 0 else f"run {int(dump_every)} pre no post no")
+            wall_md += time.perf_counter() - tic
+            rec["step"].append(int(s.lmp.get_thermo("step")))
+            for k in ("pe", "ke", "press"):
+                rec[k].append(s.thermo(k))
+            if progress is not None:
+                progress(frame + 1, frames)
+        xf, vf = s.atoms_by_id("x"), s.atoms_by_id("v")
+    wall_setup = time.perf_counter() - t0 - wall_md
+    arrays = {k: np.array(val) for k, val in rec.items()}
+    return MDResult(step=arrays["step"], pe=arrays["pe"], ke=arrays["ke"], press=arrays["press"],
+                    e_self=0.5 * n * table.m * table.D**2 * table.kernel.w0, x_final=xf,
+                    v_final=vf, table_error=terr, wall_md=wall_md, wall_setup=wall_setup,
+                    lammps_version=version)

@@ -1,0 +1,89 @@
+"""Storage layer, results: the ``results.h5`` layout, written atomically.
+
+Layout (an interface: outside scripts read these names):
+
+* root attributes: every parameter, N, tau, the table error, wall times, versions, the command line,
+  and ``units`` (one reduced system, never converted);
+* group ``series``: one 1-D dataset per quantity, one value per frame, each with a ``units``
+  attribute (:data:`SERIES_UNITS`).
+
+The file is written under a temporary name in the same directory and renamed into place, so no
+reader ever sees a half-written file, and an existing file is never replaced unless asked.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .errors import OutputExistsError
+
+UNITS = ("reduced (LAMMPS units lj, dimension 2): mass m = 1, length sqrt(m/rho0) = 1 (the initial "
+         "lattice spacing), time m/(D rho0), D = 1; energy m D^2 rho0; entropy per particle in units "
+         "of k")
+
+SERIES_UNITS = {
+    "step": "1", "time": "m/(D rho0)", "t_over_tau": "1", "S_lab": "k per particle",
+    "S_lag": "k per particle", "S_grid": "k per particle", "S_gibbs": "k per particle",
+    "E_total": "m D^2 rho0", "E_internal": "m D^2 rho0", "K_lab": "m D^2 rho0",
+    "K_comoving": "m D^2 rho0", "E_total_md": "m D^2 rho0", "pairs_per_particle": "1",
+    "energy_error": "1",
+}
+
+
+def _attr(value):
+    if value is None:
+        return "none"
+    if isinstance(value, (bool, np.bool_)):
+        return int(value)
+    if isinstance(value, (list, tuple)):
+        return np.asarray(value)
+    return value
+
+
+def write_results(path, attrs: dict, series: dict, *, force: bool = False) -> Path:
+    """Write ``results.h5`` atomically.
+
+    Parameters
+    ----------
+    path : path
+    attrs : dict
+        Root attributes (str, numbers, arrays; None is stored as ``"none"``; nested dicts are
+        flattened with ``_``).
+    series : dict of str -> array_like, shape (n_frames,)
+    force : bool
+        Replace an existing file.
+    """
+    path = Path(path)
+    if path.exists() and not force:
+        raise OutputExistsError(f"out: {str(path)!r} exists; use --force to overwrite it")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["units"] = UNITS
+            for k, val in attrs.items():
+                if isinstance(val, dict):
+                    for k2, v2 in val.items():
+                        f.attrs[f"{k}_{k2}" if not k2.startswith(k) else k2] = _attr(v2)
+                else:
+                    f.attrs[k] = _attr(val)
+            g = f.create_group("series")
+            for k, val in series.items():
+                d = g.create_dataset(k, data=np.asarray(val))
+                d.attrs["units"] = SERIES_UNITS.get(k, "")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def read_results(path) -> tuple[dict, dict]:
+    """Return ``(attrs, series)`` of a results file as plain dicts of Python values and arrays."""
+    with h5py.File(path, "r") as f:
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        series = {k: d[()] for k, d in f["series"].items()}
+    return attrs, series

@@ -1,0 +1,95 @@
+import math
+
+import numpy as np
+import pytest
+
+from pyspam.analysis import frame_quantities
+from pyspam.errors import LammpsError, ParameterError
+from pyspam.kernels import Lucy
+from pyspam.lammps_engine import (DUMP_FILE, INPUT_FILE, LOG_FILE, fill_template,
+                                  run_free_expansion)
+from pyspam.scenes import FreeExpansion
+from pyspam.table import TableSpec
+
+
+def run(tmp_path, x, v, lo, hi, h=6.0, dt=0.05, dump_every=10, frames=3):
+    return run_free_expansion(tmp_path, x, v, lo, hi, table=TableSpec(Lucy(h)), dt=dt,
+                              dump_every=dump_every, frames=frames)
+
+
+def uniform_lattice(side):
+    g = np.arange(side) + 0.5
+    gx, gy = np.meshgrid(g, g, indexing="ij")
+    return np.column_stack([gx.ravel(), gy.ravel()])
+
+
+def test_energy_conserved_short_run(tmp_path):
+    """|energy_error| < 1e-5 over 400 steps at dt = 0.05 (velocity Verlet, table forces)."""
+    scene = FreeExpansion(side=24)
+    st = scene.initial_state()
+    md = run(tmp_path, st.x, st.v, st.box_lo, st.box_hi, dump_every=100, frames=5)
+    assert md.E_total[0] == pytest.approx(scene.n / 2, rel=1e-6)  # table energy error only
+    assert np.max(np.abs(md.energy_error)) < 1e-5
+    assert list(md.step) == [0, 100, 200, 300, 400]
+
+
+def test_virial_pressure_is_the_equation_of_state(tmp_path):
+    """A uniform lattice at rest: the MD virial pressure is (D^2/2m) rho0^2 = 1/2 (paper Sec. II)."""
+    x = uniform_lattice(16)
+    md = run(tmp_path, x, np.zeros_like(x), [0, 0], [16, 16], frames=2)
+    assert md.press[0] == pytest.approx(0.5, abs=5e-4)
+    assert md.ke[0] == 0.0
+
+
+def test_self_term_bookkeeping(tmp_path):
+    """LAMMPS PE + N m D^2 w(0)/2 equals sum_i m e_i of the SPAM density sums."""
+    scene = FreeExpansion(side=12)
+    st = scene.initial_state()
+    md = run(tmp_path, st.x, st.v, st.box_lo, st.box_hi, frames=2)
+    q = frame_quantities(st.x - st.box_lo, st.v, st.box, scene.kernel, grid_spacing=None)
+    assert md.pe[0] + md.e_self == pytest.approx(q["E_internal"], rel=1e-6)
+
+
+def test_dump_and_input_files(tmp_path):
+    scene = FreeExpansion(side=8)
+    st = scene.initial_state()
+    md = run(tmp_path, st.x, st.v, st.box_lo, st.box_hi, dump_every=7, frames=4)
+    text = (tmp_path / DUMP_FILE).read_text().splitlines()
+    assert len(text) == 4 * (64 + 9)
+    assert text[8] == "ITEM: ATOMS id x y z vx vy vz"
+    ids = [int(line.split()[0]) for line in text[9:73]]
+    assert ids == list(range(1, 65))
+    vx = float(text[9].split()[4])
+    assert vx == st.v[0, 0]  # full precision: the dump round-trips float64 exactly
+    commands = (tmp_path / INPUT_FILE).read_text()
+    assert "pair_style      table linear 20000" in commands and "run 7 pre no post no" in commands
+    assert (tmp_path / LOG_FILE).exists()
+    np.testing.assert_array_equal(md.step, [0, 7, 14, 21])
+
+
+def test_lammps_error_is_one_line_and_keeps_files(tmp_path):
+    """Two coincident particles are closer than any table's inner point: LAMMPS's own message, one
+    line, and the run directory keeps what was written."""
+    x = uniform_lattice(14)
+    x[1] = x[0]
+    with pytest.raises(LammpsError) as err:
+        run(tmp_path, x, np.zeros_like(x), [0, 0], [14, 14], frames=2)
+    msg = str(err.value)
+    assert "\n" not in msg and "Pair distance < table inner cutoff" in msg
+    assert (tmp_path / LOG_FILE).exists() and (tmp_path / INPUT_FILE).exists()
+
+
+def test_template_takes_only_numbers_and_words():
+    good = {"data_file": "initial.data", "m": 1.0, "table_style": "linear", "table_n": 10,
+            "table_file": "lucy.table", "h": 6.0, "check_n": 10, "check_lo": 1e-6, "check_hi": 5.9,
+            "check_file": "c.txt", "skin": 1.0, "dt": 0.05, "dump_every": 5, "dump_file": "t.dump"}
+    lines = fill_template("free_expansion", good)
+    assert "timestep        0.050000000000000003" in lines
+    for key, bad in [("dump_file", "t.dump\nshell rm -rf /"), ("table_file", "a b"),
+                     ("data_file", "${x}"), ("dt", "0.05"), ("table_n", True)]:
+        with pytest.raises(TypeError):
+            fill_template("free_expansion", {**good, key: bad})
+    with pytest.raises(ParameterError):
+        fill_template("free_expansion", {**good, "dt": math.nan})
+    with pytest.raises(KeyError):
+        fill_template("free_expansion", {k: v for k, v in good.items() if k != "dt"})

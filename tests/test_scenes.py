@@ -1,0 +1,68 @@
+import math
+
+import numpy as np
+import pytest
+
+from pyspam.analysis import particle_fields
+from pyspam.errors import ParameterError
+from pyspam.scenes import FreeExpansion
+
+
+@pytest.mark.parametrize("side, seed", [(8, 0), (16, 1), (33, 7)])
+def test_initial_energy_exactly_half_N(side, seed):
+    """Total SPAM energy (self term included) is N rho0 D^2 / 2 to round-off (paper Sec. III)."""
+    scene = FreeExpansion(side=side, seed=seed)
+    st = scene.initial_state()
+    rho = particle_fields(st.x - st.box_lo, st.v, st.box, scene.kernel)["rho"]
+    total = 0.5 * rho.sum() + 0.5 * np.sum(st.v**2)
+    assert total == pytest.approx(scene.n / 2, rel=1e-13)
+    np.testing.assert_allclose(st.v.sum(axis=0), 0.0, atol=1e-12)
+
+
+def test_geometry():
+    scene = FreeExpansion(side=16)
+    st = scene.initial_state()
+    assert st.x.shape == (256, 2)
+    assert np.all(st.x > st.box_lo) and np.all(st.x < st.box_hi)
+    assert np.all(st.box == 32.0)
+    # square lattice, spacing sqrt(m/rho0) = 1, centred in the 2L box
+    assert sorted(set(np.round(st.x[:, 0], 12))) == list(np.arange(16) - 7.5)
+    assert scene.tau == 32.0 and scene.c0 == 1.0
+
+
+def test_seed_decides_velocities():
+    a = FreeExpansion(side=8, seed=1).initial_state().v
+    b = FreeExpansion(side=8, seed=1).initial_state().v
+    c = FreeExpansion(side=8, seed=2).initial_state().v
+    assert np.array_equal(a, b) and not np.allclose(a, c)
+
+
+def test_frames_evenly_spaced_through_t_end():
+    scene = FreeExpansion(side=16, t_end=2.0, frames=41, dt=0.05)
+    assert scene.dump_every == 32 and scene.steps == 1280
+    assert scene.steps * scene.dt == pytest.approx(2.0 * scene.tau)
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"side": 0}, "side must be an integer in [1, 1024]"),
+    ({"side": 2000}, "side must be an integer in [1, 1024]"),
+    ({"side": 6}, "side must be larger than h = 6"),
+    ({"side": 10, "h": 5.5}, None),
+    ({"h": math.nan}, "h must be a finite number > 0"),
+    ({"h": -1.0}, "h must be a finite number > 0"),
+    ({"dt": 0.0}, "dt must be a finite number > 0"),
+    ({"dt": math.inf}, "dt must be a finite number > 0"),
+    ({"t_end": -2.0}, "t-end must be a finite number > 0"),
+    ({"frames": 1}, "frames must be an integer >= 2"),
+    ({"frames": 10**6}, "frames must be at most"),
+    ({"seed": -1}, "seed must be an integer >= 0"),
+    ({"grid": 0.0}, "grid must be a finite number > 0"),
+    ({"grid": 1000.0}, "grid must be a spacing in"),
+])
+def test_validation(kw, message):
+    if message is None:
+        FreeExpansion(**kw)
+        return
+    with pytest.raises(ParameterError) as err:
+        FreeExpansion(**kw)
+    assert str(err.value).startswith(message)

@@ -1,0 +1,53 @@
+import numpy as np
+import pytest
+
+from pyspam.errors import ParameterError
+from pyspam.kernels import Lucy
+from pyspam.lammps_engine import LammpsSession
+from pyspam.table import TableSpec, table_error
+
+
+def lammps_table_error(tmp_path, spec):
+    """Load the table into real LAMMPS and compare its pair_write against the analytic Lucy."""
+    spec.write(tmp_path / "t.table")
+    with LammpsSession(tmp_path) as s:
+        s.commands(["units lj", "dimension 2", "atom_style atomic",
+                    "region b block 0 20 0 20 -0.5 0.5", "create_box 1 b", "mass 1 1.0",
+                    f"pair_style table {spec.style} {spec.n}", f"pair_coeff 1 1 t.table LUCY {spec.kernel.h}",
+                    f"pair_write 1 1 {2 * spec.n} r {spec.r_inner} {spec.kernel.h * (1 - 1e-9)} pw.txt LUCY"])
+    return table_error(spec, tmp_path / "pw.txt")
+
+
+def test_file_layout(tmp_path):
+    spec = TableSpec(Lucy(6.0), n=101)
+    spec.write(tmp_path / "t.table")
+    lines = (tmp_path / "t.table").read_text().splitlines()
+    assert "LUCY" in lines and f"N 101 RSQ {spec.r_inner:.17g} 6" in lines
+    rows = np.loadtxt(tmp_path / "t.table", skiprows=5)
+    assert rows.shape == (101, 4)
+    np.testing.assert_allclose(np.diff(rows[:, 1] ** 2), 36 / 100 * np.ones(100), rtol=1e-9)
+    assert rows[0, 1] > 0 and rows[-1, 1] == 6.0 and rows[-1, 2] == 0.0
+
+
+def test_default_table_error_bound(tmp_path):
+    """The default table (linear, 20000 points in r^2) is within 2e-4 of F_max in force and 1e-6 of
+    phi(0) in energy everywhere in (r_inner, h): the bound the runs report."""
+    err = lammps_table_error(tmp_path, TableSpec(Lucy(6.0)))
+    assert err["table_force_error"] < 2e-4
+    assert err["table_energy_error"] < 1e-6
+    assert err["table_error_r_min"] == pytest.approx(TableSpec(Lucy(6.0)).r_inner)
+
+
+def test_error_falls_with_size(tmp_path):
+    """Linear interpolation: force error ~ 1/n (measured, not assumed)."""
+    (tmp_path / "a").mkdir(), (tmp_path / "b").mkdir()
+    e1 = lammps_table_error(tmp_path / "a", TableSpec(Lucy(6.0), n=2000))["table_force_error"]
+    e2 = lammps_table_error(tmp_path / "b", TableSpec(Lucy(6.0), n=20000))["table_force_error"]
+    assert 5 < e1 / e2 < 20
+
+
+@pytest.mark.parametrize("kw, name", [({"style": "cubic"}, "table style"), ({"n": 1}, "table size"),
+                                      ({"r_inner": 0.0}, "table inner point")])
+def test_bad_spec(kw, name):
+    with pytest.raises(ParameterError, match=f"^{name} must be"):
+        TableSpec(Lucy(6.0), **kw)
