@@ -29,13 +29,11 @@ from pathlib import Path
 import numpy as np
 
 from .errors import LammpsError, ParameterError, SetupError
-from .table import TableSpec, table_error
+from .table import LeptonSpec, TableSpec
 
 INPUT_FILE = "in.lammps"
 LOG_FILE = "log.lammps"
 DATA_FILE = "initial.data"
-TABLE_FILE = "lucy.table"
-TABLE_CHECK_FILE = "table_check.txt"
 DUMP_FILE = "trajectory.lammpstrj"
 
 #: strings allowed into a template: one word of letters, digits and ``_ . -`` (file names we chose,
@@ -143,7 +141,7 @@ class LammpsSession:
     """
 
     def __init__(self, run_dir, *, threads: int = 1):
-        self.run_dir = Path(run_dir)
+        self.run_dir = Path(run_dir).resolve()
         self._stack = contextlib.ExitStack()
         self.lmp = None
         self.threads = threads
@@ -239,7 +237,16 @@ class MDResult:
         return (self.E_total - self.E_total[0]) / self.E_total[0]
 
 
-def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec, dt: float,
+def setup_commands(run_dir, x, v, box_lo, box_hi, pair: TableSpec | LeptonSpec) -> list[str]:
+    """Write the data file (and the pair table) into ``run_dir``; return the commands that define
+    the system and its pair potential (``system.in`` then the pair's template)."""
+    write_data_file(Path(run_dir) / DATA_FILE, x, v, box_lo, box_hi)
+    pair.prepare(run_dir)
+    return (fill_template("system", {"data_file": DATA_FILE, "m": pair.m})
+            + fill_template(pair.template, pair.template_values()))
+
+
+def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | LeptonSpec, dt: float,
                        dump_every: int, frames: int, skin: float = 1.0,
                        progress=None) -> MDResult:
     """Run the Lucy MD with velocity Verlet and dump ``frames`` frames, ``dump_every`` steps apart.
@@ -252,8 +259,8 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec, dt: f
         Initial positions and velocities (lattice spacings, per time unit m/(D rho0)).
     box_lo, box_hi : array_like, shape (2,)
         Periodic box bounds.
-    table : TableSpec
-        The pair table (kernel, m, D, style, size).
+    table : TableSpec or LeptonSpec
+        How LAMMPS evaluates the pair potential (kernel, m, D; table style and size).
     dt : float
         Time step.
     dump_every, frames : int
@@ -264,25 +271,17 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec, dt: f
     progress : callable, optional
         Called as ``progress(frames_done, frames)`` after each frame.
     """
-    run_dir = Path(run_dir)
+    run_dir = Path(run_dir).resolve()  # LAMMPS works inside it; relative paths would break
     n = len(x)
     t0 = time.perf_counter()
-    write_data_file(run_dir / DATA_FILE, x, v, box_lo, box_hi)
-    table.write(run_dir / TABLE_FILE)
-    (run_dir / TABLE_CHECK_FILE).unlink(missing_ok=True)  # pair_write appends to an existing file
-    h = table.kernel.h
-    lines = fill_template("free_expansion", {
-        "data_file": DATA_FILE, "m": table.m, "table_style": table.style, "table_n": table.n,
-        "table_file": TABLE_FILE, "h": h, "check_n": 2 * table.n, "check_lo": table.r_inner,
-        "check_hi": h * (1.0 - 1e-9), "check_file": TABLE_CHECK_FILE, "skin": skin, "dt": dt,
-        "dump_every": dump_every, "dump_file": DUMP_FILE,
-    })
+    lines = setup_commands(run_dir, x, v, box_lo, box_hi, table) + fill_template(
+        "free_expansion", {"skin": skin, "dt": dt, "dump_every": dump_every, "dump_file": DUMP_FILE})
     rec = {k: [] for k in ("step", "pe", "ke", "press")}
     wall_md = 0.0
     with LammpsSession(run_dir) as s:
         version = str(s.lmp.version())
         s.commands(lines)
-        terr = table_error(table, run_dir / TABLE_CHECK_FILE)
+        terr = table.measured_error(run_dir)
         for frame in range(frames):
             tic = time.perf_counter()
             s.command("run 0" if frame == 0 else f"run {int(dump_every)} pre no post no")
@@ -299,3 +298,16 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec, dt: f
                     e_self=0.5 * n * table.m * table.D**2 * table.kernel.w0, x_final=xf,
                     v_final=vf, table_error=terr, wall_md=wall_md, wall_setup=wall_setup,
                     lammps_version=version)
+
+
+def lammps_forces(run_dir, x, box_lo, box_hi, pair: TableSpec | LeptonSpec):
+    """LAMMPS's forces (N, 2), potential energy and virial pressure on one configuration.
+
+    Positions ``x`` (N, 2) inside ``[box_lo, box_hi)``; forces are returned in row (id) order.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    run_dir = Path(run_dir).resolve()
+    with LammpsSession(run_dir) as s:
+        s.commands(setup_commands(run_dir, x, np.zeros_like(x), box_lo, box_hi, pair))
+        s.commands(["thermo_style custom step pe press", "thermo_modify norm no", "run 0"])
+        return s.atoms_by_id("f"), s.thermo("pe"), s.thermo("press")

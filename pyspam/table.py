@@ -1,4 +1,8 @@
-"""Table layer: the LAMMPS ``pair_style table`` file for the isomorphic pair potential phi = m D^2 w.
+"""Table layer: how LAMMPS evaluates the isomorphic pair potential phi = m D^2 w.
+
+:class:`TableSpec` is a ``pair_style table`` (the default), :class:`LeptonSpec` the exact formula
+through ``pair_style lepton``. Both fill a pair template in ``lammps_inputs/`` and report their
+measured error.
 
 Paper Sec. II: SPAM with P = (D^2/2m) rho^2 is molecular dynamics with the pair potential
 :math:`\\phi(r) = m D^2 w(r)` (Lucy's w, :mod:`pyspam.kernels`). LAMMPS tabulates it.
@@ -19,6 +23,7 @@ How the table is chosen (measured, see ``benchmarks/table_error.py`` and NOTES):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -26,6 +31,8 @@ from .errors import ParameterError
 from .kernels import Lucy
 
 KEYWORD = "LUCY"
+TABLE_FILE = "lucy.table"
+TABLE_CHECK_FILE = "table_check.txt"
 STYLES = ("linear", "spline")
 N_POINTS = 20000
 R_INNER = 1.0e-6
@@ -75,6 +82,33 @@ class TableSpec:
         """Largest energy, ``phi(0) = m D^2 w(0)``."""
         return float(self.energy(0.0))
 
+    @property
+    def name(self) -> str:
+        """Method name: force form, style and size, e.g. ``table-linear-20000``."""
+        return f"table-{self.style}-{self.n}"
+
+    @property
+    def pair_style(self) -> str:
+        return f"table {self.style} {self.n}"
+
+    template = "pair_table"
+
+    def template_values(self) -> dict:
+        """Values for ``lammps_inputs/pair_table.in``."""
+        h = self.kernel.h
+        return {"table_style": self.style, "table_n": self.n, "table_file": TABLE_FILE, "h": h,
+                "check_n": 2 * self.n, "check_lo": self.r_inner, "check_hi": h * (1.0 - 1e-9),
+                "check_file": TABLE_CHECK_FILE}
+
+    def prepare(self, run_dir) -> None:
+        """Write the table file into ``run_dir`` (and clear an old check: pair_write appends)."""
+        self.write(Path(run_dir) / TABLE_FILE)
+        (Path(run_dir) / TABLE_CHECK_FILE).unlink(missing_ok=True)
+
+    def measured_error(self, run_dir) -> dict:
+        """The table's error, from the ``pair_write`` output LAMMPS wrote in ``run_dir``."""
+        return table_error(self, Path(run_dir) / TABLE_CHECK_FILE)
+
     def write(self, path) -> None:
         """Write the table file (section :data:`KEYWORD`) at full precision."""
         r = self.r
@@ -87,6 +121,29 @@ class TableSpec:
             )
             idx = np.arange(1, self.n + 1)
             np.savetxt(fh, np.column_stack([idx, r, e, f]), fmt=["%d", "%.17g", "%.17g", "%.17g"])
+
+
+@dataclass(frozen=True)
+class LeptonSpec:
+    """The Lucy potential evaluated exactly by LAMMPS's ``pair_style lepton`` (no table, no inner
+    cutoff; about twice the cost of the table; NaN force for exactly coincident particles)."""
+
+    kernel: Lucy
+    m: float = 1.0
+    D: float = 1.0
+    name = "lepton"
+    pair_style = "lepton"
+    template = "pair_lepton"
+
+    def template_values(self) -> dict:
+        return {"h": self.kernel.h, "amplitude": self.m * self.D**2 * self.kernel.w0}
+
+    def prepare(self, run_dir) -> None:
+        pass
+
+    def measured_error(self, run_dir) -> dict:
+        """Exact up to round-off: reported as zero table error."""
+        return {"table_force_error": 0.0, "table_energy_error": 0.0}
 
 
 def table_error(spec: TableSpec, pair_write_file) -> dict:

@@ -64,6 +64,18 @@ def test_cli_expand_and_analyze(tmp_path):
         np.testing.assert_allclose(again[key], series[key], rtol=1e-12, err_msg=key)
 
 
+def test_default_and_relative_run_directories(tmp_path):
+    """Without --out, a new runs/expand-L<side>-NNN under the working directory; never reused."""
+    for k in (1, 2):
+        p = run_cli("expand", "--side", 8, "--t-end", 0.1, "--frames", 2, "--quiet", cwd=tmp_path)
+        assert p.returncode == 0, p.stderr
+        assert (tmp_path / "runs" / f"expand-L8-{k:03d}" / "results.h5").exists()
+    p = run_cli("expand", "--side", 8, "--t-end", 0.1, "--frames", 2, "--quiet", "--out", "rel",
+                cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "rel" / "entropy.png").exists()
+
+
 def test_existing_output_is_never_overwritten(tmp_path):
     out = tmp_path / "run"
     assert run_cli("expand", "--side", 8, "--t-end", 0.1, "--frames", 2, "--out", out,

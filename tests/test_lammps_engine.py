@@ -80,16 +80,35 @@ def test_lammps_error_is_one_line_and_keeps_files(tmp_path):
 
 
 def test_template_takes_only_numbers_and_words():
-    good = {"data_file": "initial.data", "m": 1.0, "table_style": "linear", "table_n": 10,
-            "table_file": "lucy.table", "h": 6.0, "check_n": 10, "check_lo": 1e-6, "check_hi": 5.9,
-            "check_file": "c.txt", "skin": 1.0, "dt": 0.05, "dump_every": 5, "dump_file": "t.dump"}
+    good = {"skin": 1.0, "dt": 0.05, "dump_every": 5, "dump_file": "t.dump"}
     lines = fill_template("free_expansion", good)
     assert "timestep        0.050000000000000003" in lines
-    for key, bad in [("dump_file", "t.dump\nshell rm -rf /"), ("table_file", "a b"),
-                     ("data_file", "${x}"), ("dt", "0.05"), ("table_n", True)]:
+    for key, bad in [("dump_file", "t.dump\nshell rm -rf /"), ("dump_file", "a b"),
+                     ("dump_file", "${x}"), ("dt", "0.05"), ("dump_every", True)]:
         with pytest.raises(TypeError):
             fill_template("free_expansion", {**good, key: bad})
     with pytest.raises(ParameterError):
         fill_template("free_expansion", {**good, "dt": math.nan})
     with pytest.raises(KeyError):
         fill_template("free_expansion", {k: v for k, v in good.items() if k != "dt"})
+
+
+def test_lepton_and_table_agree(tmp_path):
+    """The exact Lepton formula and the table give the same forces within the table's measured
+    error, and the same energy within its energy error (per pair, times the pair count)."""
+    from pyspam.lammps_engine import lammps_forces
+    from pyspam.table import LeptonSpec
+
+    rng = np.random.default_rng(5)
+    x = rng.uniform(0, 14, (200, 2))
+    k = Lucy(6.0)
+    (tmp_path / "t").mkdir(), (tmp_path / "l").mkdir()
+    table = TableSpec(k)
+    ft, pet, _ = lammps_forces(tmp_path / "t", x, [0, 0], [14, 14], table)
+    fl, pel, _ = lammps_forces(tmp_path / "l", x, [0, 0], [14, 14], LeptonSpec(k))
+    err = table.measured_error(tmp_path / "t")
+    n_pairs = 200 * 199 / 2 * np.pi * 36 / 196  # upper estimate of pairs within h
+    assert np.max(np.abs(ft - fl)) < 60 * err["table_force_error"] * table.force_max
+    assert abs(pet - pel) < n_pairs * err["table_energy_error"] * table.energy_max
+    assert np.max(np.abs(ft - fl)) > 0  # they are different evaluations
+    np.testing.assert_allclose(fl.sum(axis=0), 0.0, atol=1e-12)
