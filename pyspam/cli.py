@@ -57,6 +57,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=_integer, default=1, help="seed of the random velocities")
     e.add_argument("--grid", type=_grid, default=1.0, metavar="SPACING|off",
                    help="grid spacing for S_grid, or off (default 1)")
+    e.add_argument("--engine", default="lammps", metavar="lammps|numpy",
+                   help="lammps (pair potential, default) or numpy (the SPAM form, reference engine)")
+    e.add_argument("--integrator", default="verlet", metavar="verlet|rk4",
+                   help="velocity Verlet (default; the only one LAMMPS offers here) or rk4 (numpy)")
     e.add_argument("--out", default=None, metavar="DIR",
                    help="run directory (default: a new runs/expand-L<side>-NNN)")
     e.add_argument("--force", action="store_true", help="overwrite the outputs of a previous run")
@@ -75,12 +79,20 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--out", required=True, metavar="FILE.h5", help="results file to write")
     a.add_argument("--force", action="store_true", help="overwrite an existing results file")
     a.add_argument("--quiet", action="store_true", help="no progress bar")
+    val = sub.add_parser("validate", help="cross-validate LAMMPS against the numpy SPAM engine",
+                         description="One initial state through both engines: forces, "
+                         "trajectories, a full expansion, convergence orders and time reversal, "
+                         "as a table of checks; exit status 1 if any fails.")
+    val.add_argument("--side", type=_integer, default=16, help="lattice side L (default 16)")
+    val.add_argument("--out", default=None, metavar="DIR",
+                     help="run directory (default: a new runs/validate-L<side>-NNN)")
+    val.add_argument("--force", action="store_true", help="overwrite a previous validation")
     return p
 
 
 def _flag(name: str) -> str:
     return "--" + name.replace("_", "-") if name in {
-        "side", "h", "dt", "t-end", "frames", "seed", "grid", "tau"} else name
+        "side", "h", "dt", "t-end", "frames", "seed", "grid", "tau", "engine", "integrator"} else name
 
 
 def _run(args, command_line: str) -> int:
@@ -88,13 +100,23 @@ def _run(args, command_line: str) -> int:
     from .runs import analyze, error_report, expand, summary_table
     from .scenes import FreeExpansion
 
+    if args.command == "validate":
+        from .validate import format_table, validate
+
+        checks, run_dir = validate(args.side, args.out, force=args.force,
+                                   progress=lambda msg: print(msg, file=sys.stderr))
+        print(format_table(checks))
+        failed = [c for c in checks if c.passed is False]
+        print(f"{len(checks) - len(failed)} of {len(checks)} checks passed or informed, "
+              f"{len(failed)} failed; table in {run_dir / 'validation.csv'}")
+        return 1 if failed else 0
     if args.command == "expand":
         scene = FreeExpansion(side=args.side, h=args.h, dt=args.dt, t_end=args.t_end,
                               frames=args.frames, seed=args.seed, grid=args.grid)
-        report = expand(scene, args.out, force=args.force, verbose=not args.quiet,
-                        command_line=command_line)
-        print(f"run directory: {report.run_dir}  (N = {scene.n}, h = {scene.h:g}, dt = {scene.dt:g}, "
-              f"{scene.steps} steps, tau = {scene.tau:g})")
+        report = expand(scene, args.out, engine=args.engine, integrator=args.integrator,
+                        force=args.force, verbose=not args.quiet, command_line=command_line)
+        print(f"run directory: {report.run_dir}  ({report.attrs['method']}, N = {scene.n}, "
+              f"h = {scene.h:g}, dt = {scene.dt:g}, {scene.steps} steps, tau = {scene.tau:g})")
     else:
         h = check_positive("h", args.h)
         dt = check_positive("dt", args.dt)

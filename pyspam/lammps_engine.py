@@ -148,6 +148,7 @@ class LammpsSession:
 
     def __enter__(self):
         lammps = load_lammps()
+        self.run_dir.mkdir(parents=True, exist_ok=True)
         self._stack.enter_context(_working_directory(self.run_dir))
         self._input = self._stack.enter_context(open(INPUT_FILE, "w"))
         self.lmp = lammps(cmdargs=["-log", LOG_FILE, "-screen", "none", "-nocite"])
@@ -311,3 +312,30 @@ def lammps_forces(run_dir, x, box_lo, box_hi, pair: TableSpec | LeptonSpec):
         s.commands(setup_commands(run_dir, x, np.zeros_like(x), box_lo, box_hi, pair))
         s.commands(["thermo_style custom step pe press", "thermo_modify norm no", "run 0"])
         return s.atoms_by_id("f"), s.thermo("pe"), s.thermo("press")
+
+
+def sample_trajectory(run_dir, x, v, box_lo, box_hi, pair: TableSpec | LeptonSpec, *, dt: float,
+                      every: int, samples: int, reverse_at: int | None = None,
+                      skin: float = 1.0):
+    """Velocity Verlet from ``(x, v)``; float64 positions and velocities after every ``every``
+    steps, ``samples`` times (the start included as sample 0).
+
+    With ``reverse_at = k``, all velocities are negated after sample ``k`` (time reversal: the run
+    then retraces its path). Returns ``(X, V)``, each of shape (samples, N, 2), rows in id order;
+    positions are LAMMPS's (wrapped at re-neighbouring: compare them by minimum image).
+    """
+    run_dir = Path(run_dir).resolve()
+    X, V = [], []
+    with LammpsSession(run_dir) as s:
+        s.commands(setup_commands(run_dir, x, v, box_lo, box_hi, pair))
+        s.commands([f"neighbor {float(skin):.17g} bin", "neigh_modify every 1 delay 0 check yes",
+                    f"timestep {float(dt):.17g}", "fix integrate all nve", "thermo 0", "run 0"])
+        for k in range(samples):
+            if k:
+                s.command(f"run {int(every)} pre no post no")
+            X.append(s.atoms_by_id("x"))
+            V.append(s.atoms_by_id("v"))
+            if reverse_at is not None and k == reverse_at:
+                nlocal = s.lmp.extract_setting("nlocal")
+                s.lmp.numpy.extract_atom("v")[:nlocal] *= -1.0  # a view into LAMMPS's memory
+    return np.array(X), np.array(V)

@@ -15,7 +15,7 @@ import numpy as np
 
 from . import __version__
 from .analysis import SERIES, analyze_universe, open_dump
-from .errors import LammpsError, OutputExistsError
+from .errors import LammpsError, OutputExistsError, ParameterError
 from .kernels import Lucy
 from .lammps_engine import DUMP_FILE, INPUT_FILE, LOG_FILE, run_free_expansion
 from .plots import plot_entropy
@@ -24,6 +24,7 @@ from .scenes import FreeExpansion
 from .table import TableSpec
 
 RESULTS_FILE = "results.h5"
+NEIGHBOUR_SKIN = 1.0
 PLOT_FILE = "entropy.png"
 #: files a run writes; an existing run directory holding any of them is refused without ``force``
 RUN_OUTPUTS = (RESULTS_FILE, DUMP_FILE, LOG_FILE, INPUT_FILE, PLOT_FILE)
@@ -71,25 +72,92 @@ class RunReport:
     series: dict
 
 
-def expand(scene: FreeExpansion, out=None, *, force: bool = False, verbose: bool = False,
-           command_line: str = "") -> RunReport:
-    """Run the free expansion with LAMMPS, analyse its dump, write ``results.h5`` and ``entropy.png``.
+#: engines and the integrators each offers
+ENGINES = {"lammps": ("verlet",), "numpy": ("verlet", "rk4")}
 
+
+@dataclass
+class EngineRun:
+    """What any engine hands the pipeline: per-frame steps and float64 total energies, the final
+    state (ordered by id), wall times, and how the forces were evaluated with their error."""
+
+    step: np.ndarray
+    E_total: np.ndarray
+    x_final: np.ndarray
+    v_final: np.ndarray
+    wall_md: float
+    wall_setup: float
+    info: dict
+
+    @property
+    def energy_error(self) -> np.ndarray:
+        return (self.E_total - self.E_total[0]) / self.E_total[0]
+
+
+def check_engine(engine: str, integrator: str) -> None:
+    """Refuse an unknown engine, or an integrator the engine does not offer."""
+    if engine not in ENGINES:
+        raise ParameterError("engine", f"one of {', '.join(ENGINES)}", engine)
+    if integrator not in ENGINES[engine]:
+        raise ParameterError("integrator", f"one the {engine} engine offers: "
+                             f"{', '.join(ENGINES[engine])}", integrator)
+
+
+def run_lammps(scene: FreeExpansion, run_dir: Path, state, progress) -> EngineRun:
+    table = TableSpec(scene.kernel, m=scene.m, D=scene.D)
+    md = run_free_expansion(run_dir, state.x, state.v, state.box_lo, state.box_hi, table=table,
+                            dt=scene.dt, dump_every=scene.dump_every, frames=scene.frames,
+                            skin=NEIGHBOUR_SKIN, progress=progress)
+    info = {"engine": "lammps", "integrator": "verlet", "pair_style": table.pair_style,
+            "method": f"lammps-verlet-{table.name}", "table_style": table.style,
+            "table_n": table.n, "table_r_inner": table.r_inner, **md.table_error}
+    return EngineRun(md.step, md.E_total, md.x_final, md.v_final, md.wall_md, md.wall_setup, info)
+
+
+def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progress) -> EngineRun:
+    from . import numpy_engine
+    from .eos import IsomorphicIdealGas
+
+    t0 = time.perf_counter()
+    with open(run_dir / DUMP_FILE, "w") as dump:
+        final, rec = numpy_engine.run(
+            state.x - state.box_lo, state.v, state.box, scene.kernel,
+            IsomorphicIdealGas(D=scene.D, m=scene.m), scene.dt, scene.steps, scene.dump_every,
+            integrator=integrator, m=scene.m, dump=dump, skin=NEIGHBOUR_SKIN,
+            progress=(lambda k, n: progress(k // scene.dump_every + 1, scene.frames))
+            if progress else None)
+    wall = time.perf_counter() - t0
+    info = {"engine": "numpy", "integrator": integrator, "pair_style": "spam-form (exact Lucy)",
+            "method": f"numpy-{integrator}", "table_force_error": 0.0, "table_energy_error": 0.0,
+            "neighbour_builds": rec.neighbour_builds, "force_evaluations": rec.force_evaluations}
+    x_final = np.mod(final.x, state.box) + state.box_lo
+    return EngineRun(np.asarray(rec.dump_steps), rec.total, x_final, final.v, rec.wall_time,
+                     wall - rec.wall_time, info)
+
+
+def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator: str = "verlet",
+           force: bool = False, verbose: bool = False, command_line: str = "") -> RunReport:
+    """Run the free expansion, analyse its dump, write ``results.h5`` and ``entropy.png``.
+
+    ``engine`` is ``"lammps"`` (the Lucy pair potential, velocity Verlet) or ``"numpy"`` (the SPAM
+    form, ``integrator`` ``"verlet"`` or ``"rk4"``); both write the same dump and results layout.
     Raises :class:`~pyspam.errors.OutputExistsError` before anything runs if ``out`` holds a run.
     """
+    check_engine(engine, integrator)
     t0 = time.perf_counter()
     run_dir = new_run_dir(out, force, f"expand-L{scene.side}")
     state = scene.initial_state()
-    table = TableSpec(scene.kernel, m=scene.m, D=scene.D)
     bar = None
     if verbose:
         from MDAnalysis.lib.log import ProgressBar
 
-        bar = ProgressBar(total=scene.frames, desc="LAMMPS MD (frames)", unit="frame")
+        bar = ProgressBar(total=scene.frames, desc=f"{engine} MD (frames)", unit="frame")
+    progress = (lambda k, n: bar.update(k - bar.n)) if bar else None
     try:
-        md = run_free_expansion(run_dir, state.x, state.v, state.box_lo, state.box_hi, table=table,
-                                dt=scene.dt, dump_every=scene.dump_every, frames=scene.frames,
-                                progress=(lambda k, n: bar.update(1)) if bar else None)
+        if engine == "lammps":
+            md = run_lammps(scene, run_dir, state, progress)
+        else:
+            md = run_numpy(scene, run_dir, state, integrator, progress)
     except LammpsError as exc:
         exc.run_dir = run_dir
         raise
@@ -103,10 +171,7 @@ def expand(scene: FreeExpansion, out=None, *, force: bool = False, verbose: bool
     series = {k: res[k] for k in SERIES}
     series["E_total_md"] = md.E_total
     attrs = {
-        **scene.parameters(),
-        "engine": "lammps", "integrator": "verlet", "pair_style": f"table {table.style} {table.n}",
-        "table_style": table.style, "table_n": table.n, "table_r_inner": table.r_inner,
-        "neighbour_skin": 1.0, **md.table_error,
+        **scene.parameters(), **md.info, "neighbour_skin": NEIGHBOUR_SKIN,
         "E_total_initial_exact": 0.5 * scene.n * scene.rho0 * scene.D**2,
         "energy_error_max": float(np.max(np.abs(series["energy_error"]))),
         "md_energy_error_max": float(np.max(np.abs(md.energy_error))),
@@ -115,7 +180,8 @@ def expand(scene: FreeExpansion, out=None, *, force: bool = False, verbose: bool
     }
     attrs["wall_total"] = time.perf_counter() - t0
     path = write_results(run_dir / RESULTS_FILE, attrs, series, force=force)
-    plot_entropy(series, run_dir / PLOT_FILE, f"free expansion, N = {scene.n}, h = {scene.h:g}")
+    plot_entropy(series, run_dir / PLOT_FILE,
+                 f"free expansion, N = {scene.n}, h = {scene.h:g}, {md.info['method']}")
     return RunReport(run_dir, path, attrs, series)
 
 
@@ -161,14 +227,17 @@ def error_report(attrs: dict) -> str:
     """One line: the run's errors next to its run times."""
     parts = [f"energy error {attrs['energy_error_max']:.1e} (analysis of the float32 dump)"]
     if "md_energy_error_max" in attrs:
-        parts.append(f"{attrs['md_energy_error_max']:.1e} (LAMMPS float64)")
-    if "table_force_error" in attrs:
+        parts.append(f"{attrs['md_energy_error_max']:.1e} ({attrs.get('engine', 'engine')} float64)")
+    if attrs.get("pair_style", "").startswith("table"):
         parts.append(f"table error {attrs['table_force_error']:.1e} force, "
                      f"{attrs['table_energy_error']:.1e} energy")
+    elif "pair_style" in attrs:
+        parts.append(f"forces exact ({attrs['pair_style']})")
     times = []
     if "wall_md" in attrs:
         times.append(f"MD {attrs['wall_md']:.1f} s")
     times.append(f"analysis {attrs['wall_analysis']:.1f} s")
     if "wall_total" in attrs:
         times.append(f"total {attrs['wall_total']:.1f} s")
-    return "error: " + "; ".join(parts) + " | run time: " + ", ".join(times)
+    method = f"{attrs['method']}: " if "method" in attrs else ""
+    return f"{method}error: " + "; ".join(parts) + " | run time: " + ", ".join(times)

@@ -132,7 +132,7 @@ class LeptonSpec:
     m: float = 1.0
     D: float = 1.0
     name = "lepton"
-    pair_style = "lepton"
+    pair_style = "lepton (exact Lucy)"
     template = "pair_lepton"
 
     def template_values(self) -> dict:

@@ -1,0 +1,81 @@
+"""Cross-validation of LAMMPS against the numpy SPAM engine, and the numpy engine in the pipeline."""
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from pyspam.results import read_results
+from pyspam.runs import expand
+from pyspam.scenes import FreeExpansion
+from pyspam.validate import lyapunov_fit, validate
+
+
+@pytest.fixture(scope="module")
+def validation(tmp_path_factory):
+    return validate(16, tmp_path_factory.mktemp("val") / "v", progress=lambda m: None)
+
+
+def test_every_check_passes(validation):
+    checks, run_dir = validation
+    failed = [(c.name, c.figure, c.bound) for c in checks if c.passed is False]
+    assert not failed
+    names = " ".join(c.name for c in checks)
+    for what in ("numpy vs LAMMPS table", "numpy vs LAMMPS lepton", "trajectories",
+                 "expansion: S_lag", "convergence order, numpy rk4", "time reversal, LAMMPS"):
+        assert what in names
+    for f in ("validation.csv", "separation.csv", "separation.png"):
+        assert (run_dir / f).stat().st_size > 0
+
+
+def test_isomorphism_to_round_off(validation):
+    """The SPAM form (numpy) and the pair potential (LAMMPS lepton) give the same forces."""
+    checks, _ = validation
+    lep = [c for c in checks if "lepton" in c.name and c.name.startswith("forces")]
+    assert len(lep) == 2 and all(c.figure < 1e-13 for c in lep)
+
+
+def test_separation_grows_from_round_off(validation):
+    _, run_dir = validation
+    t, sep = np.loadtxt(run_dir / "separation.csv", delimiter=",", skiprows=1).T
+    assert sep[0] == 0.0 and 0 < sep[1] < 1e-12
+    assert sep[-1] > 100 * sep[1]  # chaos amplifies the round-off difference
+
+
+def test_lyapunov_fit_recovers_a_known_rate():
+    t = np.linspace(0, 30, 61)
+    rate, r, n = lyapunov_fit(t, 1e-14 * np.exp(0.7 * t))
+    assert rate == pytest.approx(0.7, rel=1e-9) and r == pytest.approx(1.0) and n > 10
+
+
+@pytest.mark.parametrize("integrator", ["verlet", "rk4"])
+def test_numpy_engine_expansion_shows_the_paper_picture(tmp_path, integrator):
+    """The numpy engine's run directory has the same layout and the Sec. IV picture."""
+    scene = FreeExpansion(side=24, frames=33)
+    rep = expand(scene, tmp_path / "run", engine="numpy", integrator=integrator)
+    attrs, s = read_results(rep.results_file)
+    assert attrs["engine"] == "numpy" and attrs["integrator"] == integrator
+    assert attrs["method"] == f"numpy-{integrator}"
+    t = s["t_over_tau"]
+    rise = s["S_lag"][t >= 1.5].mean() - s["S_lag"][0]
+    early = np.searchsorted(t, 0.125)
+    assert 0.5 < rise < np.log(4)
+    assert s["S_lag"][early] - s["S_lag"][0] < 0.1 * rise
+    assert s["S_lab"][early] - s["S_lab"][0] > 0.3 * (s["S_lab"][-1] - s["S_lab"][0])
+    bound = 1e-5 if integrator == "verlet" else 1e-8
+    assert np.max(np.abs(s["E_total_md"] / s["E_total_md"][0] - 1)) < bound
+    assert (rep.run_dir / "trajectory.lammpstrj").exists() and not (rep.run_dir / "in.lammps").exists()
+
+
+def test_cli_validate_and_engine_errors(tmp_path):
+    p = run_cli("validate", "--side", 16, "--out", tmp_path / "v")
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "PASS" in p.stdout and "FAIL" not in p.stdout
+    for args, needle in [(["--engine", "gromacs"], "--engine must be one of lammps, numpy"),
+                         (["--integrator", "rk4"], "--integrator must be one the lammps engine offers"),
+                         (["--engine", "numpy", "--integrator", "euler"],
+                          "--integrator must be one the numpy engine offers: verlet, rk4")]:
+        p = run_cli("expand", "--side", 8, *args, "--out", tmp_path / "x")
+        assert p.returncode == 2 and needle in p.stderr
+        assert len(p.stderr.strip().splitlines()) == 1 and not (tmp_path / "x").exists()
+    p = run_cli("validate", "--side", 3, "--out", tmp_path / "w")
+    assert p.returncode == 2 and "--side must be larger than h" in p.stderr
