@@ -316,26 +316,35 @@ def lammps_forces(run_dir, x, box_lo, box_hi, pair: TableSpec | LeptonSpec):
 
 def sample_trajectory(run_dir, x, v, box_lo, box_hi, pair: TableSpec | LeptonSpec, *, dt: float,
                       every: int, samples: int, reverse_at: int | None = None,
-                      skin: float = 1.0):
+                      skin: float = 1.0, timing: dict | None = None):
     """Velocity Verlet from ``(x, v)``; float64 positions and velocities after every ``every``
     steps, ``samples`` times (the start included as sample 0).
 
     With ``reverse_at = k``, all velocities are negated after sample ``k`` (time reversal: the run
     then retraces its path). Returns ``(X, V)``, each of shape (samples, N, 2), rows in id order;
-    positions are LAMMPS's (wrapped at re-neighbouring: compare them by minimum image).
+    positions are LAMMPS's (wrapped at re-neighbouring: compare them by minimum image). If
+    ``timing`` is a dict it receives ``run`` (seconds inside LAMMPS ``run`` commands after the
+    first set-up) and ``setup`` (start-up, input, first neighbour list and forces).
     """
     run_dir = Path(run_dir).resolve()
     X, V = [], []
+    t0 = time.perf_counter()
+    wall_run = 0.0
     with LammpsSession(run_dir) as s:
         s.commands(setup_commands(run_dir, x, v, box_lo, box_hi, pair))
         s.commands([f"neighbor {float(skin):.17g} bin", "neigh_modify every 1 delay 0 check yes",
                     f"timestep {float(dt):.17g}", "fix integrate all nve", "thermo 0", "run 0"])
         for k in range(samples):
             if k:
+                tic = time.perf_counter()
                 s.command(f"run {int(every)} pre no post no")
+                wall_run += time.perf_counter() - tic
             X.append(s.atoms_by_id("x"))
             V.append(s.atoms_by_id("v"))
             if reverse_at is not None and k == reverse_at:
                 nlocal = s.lmp.extract_setting("nlocal")
                 s.lmp.numpy.extract_atom("v")[:nlocal] *= -1.0  # a view into LAMMPS's memory
+    if timing is not None:
+        timing["run"] = wall_run
+        timing["setup"] = time.perf_counter() - t0 - wall_run
     return np.array(X), np.array(V)

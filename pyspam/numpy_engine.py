@@ -78,6 +78,7 @@ __all__ = [
     "spam_energy",
     "RunRecord",
     "run",
+    "sample_trajectory",
 ]
 
 # --------------------------------------------------------------------------------------------------
@@ -983,3 +984,32 @@ def run(
         force_evaluations=force.n_calls,
     )
     return state, record
+
+
+def sample_trajectory(x, v, box, kernel, eos=None, *, dt, every, samples, reverse_at=None,
+                      integrator="verlet", m=1.0, skin=1.0, timing: dict | None = None):
+    """Counterpart of :func:`pyspam.lammps_engine.sample_trajectory`: ``(X, V)`` of shape
+    (samples, N, 2) every ``every`` steps, the start included, velocities negated after sample
+    ``reverse_at`` if given. Positions are continuous, not wrapped. ``eos`` defaults to the
+    isomorphic ideal gas; ``timing['run']`` receives the seconds spent stepping."""
+    if eos is None:
+        from .eos import IsomorphicIdealGas
+
+        eos = IsomorphicIdealGas(m=m)
+    force = SpamForce(box, kernel, eos, m=m, skin=skin)
+    state = init_state(np.asarray(x, float), np.asarray(v, float), force)
+    step = INTEGRATORS[integrator]
+    X, V = [state.x], [state.v]
+    wall = 0.0
+    for k in range(1, samples):
+        if reverse_at is not None and k == reverse_at + 1:
+            state = State(x=state.x, v=-state.v, t=state.t, a=state.a, step=state.step)
+        tic = time.perf_counter()
+        for _ in range(every):
+            state = step(state, dt, force)
+        wall += time.perf_counter() - tic
+        X.append(state.x)
+        V.append(state.v)
+    if timing is not None:
+        timing["run"] = wall
+    return np.array(X), np.array(V)

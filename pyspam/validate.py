@@ -79,23 +79,6 @@ def force_checks(workdir: Path, label: str, x, lo, hi, kernel) -> list[Check]:
     ]
 
 
-def numpy_trajectory(x, v, box, kernel, *, dt, every, samples, reverse_at=None,
-                     integrator="verlet"):
-    """numpy-engine counterpart of :func:`pyspam.lammps_engine.sample_trajectory`."""
-    force = ne.SpamForce(box, kernel, IsomorphicIdealGas())
-    state = ne.init_state(np.asarray(x, float), np.asarray(v, float), force)
-    step = ne.INTEGRATORS[integrator]
-    X, V = [state.x], [state.v]
-    for k in range(1, samples):
-        if reverse_at is not None and k == reverse_at + 1:
-            state = ne.State(x=state.x, v=-state.v, t=state.t, a=state.a, step=state.step)
-        for _ in range(every):
-            state = step(state, dt, force)
-        X.append(state.x)
-        V.append(state.v)
-    return np.array(X), np.array(V)
-
-
 def lyapunov_fit(t, sep, lo=1e-13, hi=1e-4):
     """Exponential rate of ``sep(t)`` fitted where ``lo < sep < hi``; ``(rate, r, n_points)``."""
     t, sep = np.asarray(t), np.asarray(sep)
@@ -112,7 +95,7 @@ def trajectory_check(workdir: Path, scene: FreeExpansion, st, t_total=80.0, ever
     samples = int(round(t_total / (every * scene.dt))) + 1
     X_l, _ = sample_trajectory(workdir / "trajectory-lammps", st.x, st.v, st.box_lo, st.box_hi,
                                LeptonSpec(scene.kernel), dt=scene.dt, every=every, samples=samples)
-    X_n, _ = numpy_trajectory(st.x - st.box_lo, st.v, st.box, scene.kernel, dt=scene.dt,
+    X_n, _ = ne.sample_trajectory(st.x - st.box_lo, st.v, st.box, scene.kernel, dt=scene.dt,
                               every=every, samples=samples)
     d = _min_image((X_l - st.box_lo) - X_n, st.box)
     sep = np.max(np.sqrt(np.sum(d * d, axis=-1)), axis=1)
@@ -180,7 +163,7 @@ def convergence_checks(scene: FreeExpansion, st, workdir: Path) -> list[Check]:
 
     def final_numpy(x, v, b, integ, dt):
         n = int(round(T / dt))
-        X, _ = numpy_trajectory(x, v, b, kernel, dt=dt, every=n, samples=2, integrator=integ)
+        X, _ = ne.sample_trajectory(x, v, b, kernel, dt=dt, every=n, samples=2, integrator=integ)
         return X[-1]
 
     checks = []
@@ -213,7 +196,7 @@ def reversal_checks(workdir: Path, scene: FreeExpansion, st, k=100) -> list[Chec
                              LeptonSpec(scene.kernel), dt=scene.dt, every=k, samples=3,
                              reverse_at=1)
     d_l = float(np.max(np.abs(_min_image(X[2] - st.x, st.box))))
-    X, _ = numpy_trajectory(st.x - st.box_lo, st.v, st.box, scene.kernel, dt=scene.dt, every=k,
+    X, _ = ne.sample_trajectory(st.x - st.box_lo, st.v, st.box, scene.kernel, dt=scene.dt, every=k,
                             samples=3, reverse_at=1)
     d_n = float(np.max(np.abs(X[2] - (st.x - st.box_lo))))
     note = f"max|x - x0| after {k} steps there and back"
