@@ -61,6 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lammps (pair potential, default) or numpy (the SPAM form, reference engine)")
     e.add_argument("--integrator", default="verlet", metavar="verlet|rk4",
                    help="velocity Verlet (default; the only one LAMMPS offers here) or rk4 (numpy)")
+    e.add_argument("--pair", default="table", metavar="table|lepton",
+                   help="how LAMMPS evaluates the Lucy potential: table (default) or lepton (exact)")
+    e.add_argument("--energy", type=_number, default=0.5,
+                   help="total energy per particle, self terms included (default 0.5 = rho0 D^2/2; "
+                   "larger makes a hot gas)")
     e.add_argument("--out", default=None, metavar="DIR",
                    help="run directory (default: a new runs/expand-L<side>-NNN)")
     e.add_argument("--force", action="store_true", help="overwrite the outputs of a previous run")
@@ -92,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _flag(name: str) -> str:
     return "--" + name.replace("_", "-") if name in {
-        "side", "h", "dt", "t-end", "frames", "seed", "grid", "tau", "engine", "integrator"} else name
+        "side", "h", "dt", "t-end", "frames", "seed", "grid", "tau", "engine", "integrator", "pair", "energy"} else name
 
 
 def _run(args, command_line: str) -> int:
@@ -112,8 +117,10 @@ def _run(args, command_line: str) -> int:
         return 1 if failed else 0
     if args.command == "expand":
         scene = FreeExpansion(side=args.side, h=args.h, dt=args.dt, t_end=args.t_end,
-                              frames=args.frames, seed=args.seed, grid=args.grid)
+                              frames=args.frames, seed=args.seed, grid=args.grid,
+                              energy=args.energy)
         report = expand(scene, args.out, engine=args.engine, integrator=args.integrator,
+                        pair=args.pair,
                         force=args.force, verbose=not args.quiet, command_line=command_line)
         print(f"run directory: {report.run_dir}  ({report.attrs['method']}, N = {scene.n}, "
               f"h = {scene.h:g}, dt = {scene.dt:g}, {scene.steps} steps, tau = {scene.tau:g})")

@@ -41,3 +41,14 @@ class SetupError(PyspamError, RuntimeError):
     """The environment lacks something pyspam needs (for instance the MPI library LAMMPS links to)."""
 
     exit_status = 1
+
+
+class InstabilityError(PyspamError, RuntimeError):
+    """A run went unstable (energy drift past the threshold, or non-finite values); the message
+    names the step and suggests a time step from the stability estimate."""
+
+    exit_status = 1
+
+    def __init__(self, message: str, step: int | None = None):
+        self.step = step
+        super().__init__(message)

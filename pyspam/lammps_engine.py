@@ -238,24 +238,65 @@ class MDResult:
         return (self.E_total - self.E_total[0]) / self.E_total[0]
 
 
+def check_close_pairs(x, box_lo, box_hi, pair: TableSpec | LeptonSpec) -> None:
+    """Refuse, before LAMMPS starts, a state LAMMPS cannot evaluate: a pair closer than the table's
+    first point (LAMMPS would abort), or exactly coincident particles for Lepton (NaN force)."""
+    from scipy.spatial import cKDTree
+
+    from .errors import PyspamError
+
+    r_min = getattr(pair, "r_inner", 0.0)
+    box = np.asarray(box_hi, float) - np.asarray(box_lo, float)
+    xw = np.mod(np.asarray(x, float) - box_lo, box)
+    xw[xw >= box] = 0.0
+    close = cKDTree(xw, boxsize=box).query_pairs(max(r_min, 1e-12), output_type="ndarray")
+    if len(close):
+        i, j = close[0]
+        raise PyspamError(
+            f"particles {i + 1} and {j + 1} (and {len(close) - 1} more pairs) are closer than "
+            f"{max(r_min, 1e-12):g} at the start: LAMMPS's {pair.pair_style} cannot evaluate them "
+            "(the table's first point / Lepton's (dE/dr)/r); the numpy engine (--engine numpy) "
+            "is exact for coincident particles")
+
+
 def setup_commands(run_dir, x, v, box_lo, box_hi, pair: TableSpec | LeptonSpec) -> list[str]:
     """Write the data file (and the pair table) into ``run_dir``; return the commands that define
-    the system and its pair potential (``system.in`` then the pair's template)."""
+    the system and its pair potential (``system.in`` then the pair's template). A state with
+    pairs LAMMPS cannot evaluate is refused first (:func:`check_close_pairs`)."""
+    check_close_pairs(x, box_lo, box_hi, pair)
     write_data_file(Path(run_dir) / DATA_FILE, x, v, box_lo, box_hi)
     pair.prepare(run_dir)
     return (fill_template("system", {"data_file": DATA_FILE, "m": pair.m})
             + fill_template(pair.template, pair.template_values()))
 
 
+def _explain(exc: LammpsError, dt: float, h: float, rho_max: float, v_max: float) -> LammpsError:
+    """Add what to change to the LAMMPS errors a free expansion can meet."""
+    from .stability import stable_dt, suggested_dt
+
+    msg = str(exc)
+    if "table inner cutoff" in msg:
+        hint = ("two particles came closer than the table's first point (exactly coincident "
+                "particles?); the numpy engine (--engine numpy) is exact at r = 0")
+    elif "Lost atoms" in msg or "Out of range atoms" in msg or "Non-numeric" in msg:
+        hint = (f"particles flew off: dt = {dt:g} against the stability estimate "
+                f"{stable_dt(h, rho_max, v_max):.3g}; try --dt {suggested_dt(h, rho_max, v_max):g}")
+    else:
+        return exc
+    return LammpsError(f"{msg}; {hint}")
+
+
 def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | LeptonSpec, dt: float,
-                       dump_every: int, frames: int, skin: float = 1.0,
-                       progress=None) -> MDResult:
+                       dump_every: int, frames: int, skin: float = 1.0, progress=None,
+                       energy_threshold: float | None = None, rho_max: float = 1.0,
+                       v_max: float | None = None) -> MDResult:
     """Run the Lucy MD with velocity Verlet and dump ``frames`` frames, ``dump_every`` steps apart.
 
     Parameters
     ----------
     run_dir : path
-        Existing directory; receives ``in.lammps``, ``log.lammps``, the data, table and dump files.
+        Directory (created if needed); receives ``in.lammps``, ``log.lammps``, the data, table and
+        dump files.
     x, v : ndarray, shape (N, 2)
         Initial positions and velocities (lattice spacings, per time unit m/(D rho0)).
     box_lo, box_hi : array_like, shape (2,)
@@ -271,9 +312,25 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
         Neighbour-list skin.
     progress : callable, optional
         Called as ``progress(frames_done, frames)`` after each frame.
+    energy_threshold : float, optional
+        Stop (LAMMPS ``fix halt``, checked every few steps) and raise
+        :class:`~pyspam.errors.InstabilityError` once the relative total-energy error passes it or
+        is not finite. Default :data:`pyspam.stability.ENERGY_THRESHOLD`; ``math.inf`` switches
+        the guard off.
+    rho_max, v_max : float
+        Densest state and fastest speed expected, for the stability estimate in messages
+        (``v_max`` defaults to the initial fastest speed, at least sqrt(2) c0).
     """
+    from .errors import InstabilityError
+    from .stability import ENERGY_THRESHOLD, instability_message
+
     run_dir = Path(run_dir).resolve()  # LAMMPS works inside it; relative paths would break
     n = len(x)
+    h = table.kernel.h
+    threshold = ENERGY_THRESHOLD if energy_threshold is None else energy_threshold
+    if v_max is None:
+        v_max = max(float(np.max(np.hypot(v[:, 0], v[:, 1]))), math.sqrt(2.0) * table.D)
+    e_self = 0.5 * n * table.m * table.D**2 * table.kernel.w0
     t0 = time.perf_counter()
     lines = setup_commands(run_dir, x, v, box_lo, box_hi, table) + fill_template(
         "free_expansion", {"skin": skin, "dt": dt, "dump_every": dump_every, "dump_file": DUMP_FILE})
@@ -285,9 +342,27 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
         terr = table.measured_error(run_dir)
         for frame in range(frames):
             tic = time.perf_counter()
-            s.command("run 0" if frame == 0 else f"run {int(dump_every)} pre no post no")
+            try:
+                s.command("run 0" if frame == 0 else f"run {int(dump_every)} pre no post no")
+            except LammpsError as exc:
+                raise _explain(exc, dt, h, rho_max, v_max) from None
             wall_md += time.perf_counter() - tic
-            rec["step"].append(int(s.lmp.get_thermo("step")))
+            step = int(s.lmp.get_thermo("step"))
+            if frame == 0:
+                e0 = s.thermo("pe") + s.thermo("ke") + e_self
+            if frame == 0 and math.isfinite(threshold):
+                s.commands(fill_template("guard", {
+                    "e_self": e_self, "e0": e0, "threshold": threshold,
+                    "check_every": max(1, min(int(dump_every), 10))}))
+            elif math.isfinite(threshold) and (step != frame * dump_every
+                                               or s.lmp.extract_variable("unstable") > 0.5):
+                # fix halt stopped the run, or the chunk ended on the step it would have
+                drift = s.lmp.extract_variable("e_drift")
+                what = (f"energy error {drift:.2e} > {threshold:g}" if math.isfinite(drift)
+                        else "the energy is not finite")
+                raise InstabilityError(instability_message(step, step * dt, what, dt, h, rho_max,
+                                                           v_max), step)
+            rec["step"].append(step)
             for k in ("pe", "ke", "press"):
                 rec[k].append(s.thermo(k))
             if progress is not None:
@@ -296,9 +371,8 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
     wall_setup = time.perf_counter() - t0 - wall_md
     arrays = {k: np.array(val) for k, val in rec.items()}
     return MDResult(step=arrays["step"], pe=arrays["pe"], ke=arrays["ke"], press=arrays["press"],
-                    e_self=0.5 * n * table.m * table.D**2 * table.kernel.w0, x_final=xf,
-                    v_final=vf, table_error=terr, wall_md=wall_md, wall_setup=wall_setup,
-                    lammps_version=version)
+                    e_self=e_self, x_final=xf, v_final=vf, table_error=terr, wall_md=wall_md,
+                    wall_setup=wall_setup, lammps_version=version)
 
 
 def lammps_forces(run_dir, x, box_lo, box_hi, pair: TableSpec | LeptonSpec):

@@ -898,6 +898,9 @@ def run(
     progress=None,
     *,
     skin=1.0,
+    energy_threshold=None,
+    rho_max=1.0,
+    v_max=None,
 ):
     """Integrate the SPAM equations of motion with a fixed time step.
 
@@ -928,6 +931,12 @@ def run(
         ``progress(step, steps)``, called after each frame.
     skin : float, optional
         Verlet-list skin, lattice spacings (keyword only).
+    energy_threshold : float, optional
+        If given, the relative total-energy error is checked every ``min(dump_every, 10)`` steps
+        and the run stops with :class:`~pyspam.errors.InstabilityError` once it passes the
+        threshold or is not finite (keyword only).
+    rho_max, v_max : float, optional
+        Densest state and fastest speed expected, for the stability estimate in that message.
 
     Returns
     -------
@@ -966,10 +975,25 @@ def run(
     t0 = time.perf_counter()
     state = init_state(x0, v0, force)
     frame(state)
+    e0 = internal[0] + kinetic[0]
+    check_every = max(1, min(dump_every, 10))
+    if v_max is None:
+        v_max = max(float(np.max(np.hypot(v0[:, 0], v0[:, 1]))), math.sqrt(2.0))
     for _ in range(steps):
         state = step_fn(state, dt, force)
         if state.step % dump_every == 0:
             frame(state)
+        if energy_threshold is not None and state.step % check_every == 0:
+            e = force.energy(state.x, state.v).total if np.all(np.isfinite(state.x)) else math.nan
+            drift = abs(e / e0 - 1.0)
+            if not drift <= energy_threshold:  # also catches NaN
+                from .errors import InstabilityError
+                from .stability import instability_message
+
+                what = (f"energy error {drift:.2e} > {energy_threshold:g}" if math.isfinite(drift)
+                        else "the energy is not finite")
+                raise InstabilityError(instability_message(
+                    state.step, state.t, what, dt, kernel.h, rho_max, v_max), state.step)
     wall = time.perf_counter() - t0
     record = RunRecord(
         steps=steps,

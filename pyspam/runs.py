@@ -21,7 +21,8 @@ from .lammps_engine import DUMP_FILE, INPUT_FILE, LOG_FILE, run_free_expansion
 from .plots import plot_entropy
 from .results import write_results
 from .scenes import FreeExpansion
-from .table import TableSpec
+from .stability import ENERGY_THRESHOLD
+from .table import LeptonSpec, TableSpec
 
 RESULTS_FILE = "results.h5"
 NEIGHBOUR_SKIN = 1.0
@@ -43,9 +44,9 @@ def versions() -> dict:
             "version_python": platform.python_version()}
 
 
-def new_run_dir(out, force: bool, stem: str) -> Path:
+def new_run_dir(out, force: bool, stem: str, create: bool = True) -> Path:
     """The run directory: ``out`` (refused if it holds a run's outputs, unless ``force``) or a new
-    ``runs/<stem>-NNN`` under the working directory."""
+    ``runs/<stem>-NNN`` under the working directory; ``create=False`` only checks."""
     if out is None:
         base = Path("runs")
         k = 1
@@ -60,7 +61,8 @@ def new_run_dir(out, force: bool, stem: str) -> Path:
         if found:
             raise OutputExistsError(f"out: {str(out)!r} already holds a run ({', '.join(found)}); "
                                     "use --force to overwrite it or choose another --out")
-    out.mkdir(parents=True, exist_ok=True)
+    if create:
+        out.mkdir(parents=True, exist_ok=True)
     return out
 
 
@@ -94,23 +96,37 @@ class EngineRun:
         return (self.E_total - self.E_total[0]) / self.E_total[0]
 
 
-def check_engine(engine: str, integrator: str) -> None:
-    """Refuse an unknown engine, or an integrator the engine does not offer."""
+#: how LAMMPS evaluates the pair potential
+PAIRS = ("table", "lepton")
+
+
+def check_engine(engine: str, integrator: str, pair: str = "table") -> None:
+    """Refuse an unknown engine, an integrator the engine does not offer, or an unknown pair form
+    (``pair`` is LAMMPS's; the numpy engine always evaluates the exact kernel)."""
     if engine not in ENGINES:
         raise ParameterError("engine", f"one of {', '.join(ENGINES)}", engine)
     if integrator not in ENGINES[engine]:
         raise ParameterError("integrator", f"one the {engine} engine offers: "
                              f"{', '.join(ENGINES[engine])}", integrator)
+    if pair not in PAIRS:
+        raise ParameterError("pair", f"one of {', '.join(PAIRS)}", pair)
+    if engine != "lammps" and pair != "table":
+        raise ParameterError("pair", "left at its default with --engine numpy (the numpy engine "
+                             "evaluates the exact kernel)", pair)
 
 
-def run_lammps(scene: FreeExpansion, run_dir: Path, state, progress) -> EngineRun:
-    table = TableSpec(scene.kernel, m=scene.m, D=scene.D)
+def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress) -> EngineRun:
+    if pair == "lepton":
+        table = LeptonSpec(scene.kernel, m=scene.m, D=scene.D)
+        extra = {}
+    else:
+        table = TableSpec(scene.kernel, m=scene.m, D=scene.D)
+        extra = {"table_style": table.style, "table_n": table.n, "table_r_inner": table.r_inner}
     md = run_free_expansion(run_dir, state.x, state.v, state.box_lo, state.box_hi, table=table,
                             dt=scene.dt, dump_every=scene.dump_every, frames=scene.frames,
                             skin=NEIGHBOUR_SKIN, progress=progress)
     info = {"engine": "lammps", "integrator": "verlet", "pair_style": table.pair_style,
-            "method": f"lammps-verlet-{table.name}", "table_style": table.style,
-            "table_n": table.n, "table_r_inner": table.r_inner, **md.table_error}
+            "method": f"lammps-verlet-{table.name}", **extra, **md.table_error}
     return EngineRun(md.step, md.E_total, md.x_final, md.v_final, md.wall_md, md.wall_setup, info)
 
 
@@ -124,6 +140,7 @@ def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progr
             state.x - state.box_lo, state.v, state.box, scene.kernel,
             IsomorphicIdealGas(D=scene.D, m=scene.m), scene.dt, scene.steps, scene.dump_every,
             integrator=integrator, m=scene.m, dump=dump, skin=NEIGHBOUR_SKIN,
+            energy_threshold=ENERGY_THRESHOLD,
             progress=(lambda k, n: progress(k // scene.dump_every + 1, scene.frames))
             if progress else None)
     wall = time.perf_counter() - t0
@@ -136,17 +153,20 @@ def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progr
 
 
 def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator: str = "verlet",
-           force: bool = False, verbose: bool = False, command_line: str = "") -> RunReport:
+           pair: str = "table", force: bool = False, verbose: bool = False,
+           command_line: str = "") -> RunReport:
     """Run the free expansion, analyse its dump, write ``results.h5`` and ``entropy.png``.
 
     ``engine`` is ``"lammps"`` (the Lucy pair potential, velocity Verlet) or ``"numpy"`` (the SPAM
     form, ``integrator`` ``"verlet"`` or ``"rk4"``); both write the same dump and results layout.
-    Raises :class:`~pyspam.errors.OutputExistsError` before anything runs if ``out`` holds a run.
+    ``pair`` is how LAMMPS evaluates the potential: ``"table"`` (default) or ``"lepton"`` (exact).
+    Bad parameters and an ``out`` that holds a run are refused before anything is written.
     """
-    check_engine(engine, integrator)
+    check_engine(engine, integrator, pair)
     t0 = time.perf_counter()
-    run_dir = new_run_dir(out, force, f"expand-L{scene.side}")
+    new_run_dir(out, force, f"expand-L{scene.side}", create=False)  # refuse early
     state = scene.initial_state()
+    run_dir = new_run_dir(out, force, f"expand-L{scene.side}")
     bar = None
     if verbose:
         from MDAnalysis.lib.log import ProgressBar
@@ -155,7 +175,7 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     progress = (lambda k, n: bar.update(k - bar.n)) if bar else None
     try:
         if engine == "lammps":
-            md = run_lammps(scene, run_dir, state, progress)
+            md = run_lammps(scene, run_dir, state, pair, progress)
         else:
             md = run_numpy(scene, run_dir, state, integrator, progress)
     except LammpsError as exc:

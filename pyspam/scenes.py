@@ -54,7 +54,8 @@ class FreeExpansion:
     An ``side x side`` square lattice (spacing sqrt(m/rho0) = 1, N = side^2) at the centre of a
     periodic ``2 side x 2 side`` box, ``[-side, side)^2``; zero-sum Gaussian random velocities from
     ``seed``, scaled so that the total SPAM energy, sum_i (D^2/2) rho_i (self term included) plus
-    sum_i m v_i^2/2, is exactly N rho0 D^2/2 (the large-system static limit, Sec. III).
+    sum_i m v_i^2/2, is exactly N times ``energy`` (default N rho0 D^2/2, the large-system static
+    limit of Sec. III).
 
     Parameters
     ----------
@@ -72,6 +73,9 @@ class FreeExpansion:
         Seed of the random velocities (>= 0).
     grid : float or None
         Grid spacing for S_grid (> 0, at most the box side), or None for no grid.
+    energy : float
+        Total energy per particle, E/N (> 0), in m D^2 rho0; default rho0 D^2/2, the paper's.
+        Larger values make a hot gas (interpenetrating collisions).
     """
 
     side: int = 64
@@ -81,6 +85,7 @@ class FreeExpansion:
     frames: int = 41
     seed: int = 1
     grid: float | None = 1.0
+    energy: float = 0.5
     m: float = 1.0
     D: float = 1.0
     rho0: float = 1.0
@@ -88,7 +93,7 @@ class FreeExpansion:
     def __post_init__(self):
         set_ = lambda k, val: object.__setattr__(self, k, val)  # noqa: E731 (frozen dataclass)
         set_("side", check_int("side", self.side, 1, MAX_SIDE))
-        for name in ("h", "dt", "t_end"):
+        for name in ("h", "dt", "t_end", "energy"):
             set_(name, check_positive(name.replace("_", "-"), getattr(self, name)))
         set_("frames", check_int("frames", self.frames, 2))
         set_("seed", check_int("seed", self.seed, 0))
@@ -154,14 +159,15 @@ class FreeExpansion:
         return np.column_stack([gx.ravel(), gy.ravel()])
 
     def initial_state(self) -> InitialState:
-        """Lattice positions and random velocities with total SPAM energy exactly N rho0 D^2/2."""
+        """Lattice positions and random velocities with total SPAM energy exactly N * energy."""
         x = self.lattice()
         rho = particle_fields(x - self.box_lo, np.zeros_like(x), self.box_hi - self.box_lo,
                               self.kernel, self.m)["rho"]
         e_internal = 0.5 * self.D**2 * float(np.sum(rho))
-        k_target = 0.5 * self.n * self.rho0 * self.D**2 - e_internal
+        k_target = self.n * self.energy - e_internal
         if k_target <= 0.0:
-            raise ParameterError("side", "large enough that the lattice energy is below N/2", self.side)
+            raise ParameterError("energy", f"above the lattice's internal energy per particle, "
+                                 f"{e_internal / self.n:.6g}, for side {self.side}", self.energy)
         rng = np.random.default_rng(self.seed)
         v = rng.standard_normal((self.n, 2))
         v -= v.mean(axis=0)
@@ -172,7 +178,7 @@ class FreeExpansion:
         """Every parameter and derived number, for the results file's attributes."""
         return {"scene": "free_expansion", "side": self.side, "N": self.n, "h": self.h,
                 "dt": self.dt, "t_end_tau": self.t_end, "t_end": self.steps * self.dt,
-                "frames": self.frames, "seed": self.seed,
+                "frames": self.frames, "seed": self.seed, "energy_per_particle": self.energy,
                 "grid_spacing": "off" if self.grid is None else self.grid,
                 "m": self.m, "D": self.D, "rho0": self.rho0, "c0": self.c0, "tau": self.tau,
                 "steps": self.steps, "dump_every": self.dump_every}

@@ -106,7 +106,11 @@ def test_existing_output_is_never_overwritten(tmp_path):
     (["--side", "5"], "--side must be larger than h = 6"),
     (["--side", "10", "--h", "12"], "--side must be larger than h = 12"),
     (["--grid", "-1"], "--grid must be a finite number > 0"),
-    (["--engine", "x"], "unrecognized arguments"),
+    (["--engine", "x"], "--engine must be one of lammps, numpy"),
+    (["--pair", "spline"], "--pair must be one of table, lepton"),
+    (["--engine", "numpy", "--pair", "lepton"], "--pair must be left at its default"),
+    (["--energy", "-1"], "--energy must be a finite number > 0"),
+    (["--energy", "0.2"], "--energy must be above the lattice's internal energy"),
 ])
 def test_bad_expand_input(tmp_path, args, needle):
     out = tmp_path / "run"

@@ -67,16 +67,48 @@ def test_dump_and_input_files(tmp_path):
     np.testing.assert_array_equal(md.step, [0, 7, 14, 21])
 
 
-def test_lammps_error_is_one_line_and_keeps_files(tmp_path):
-    """Two coincident particles are closer than any table's inner point: LAMMPS's own message, one
-    line, and the run directory keeps what was written."""
+def test_coincident_particles_refused_before_lammps(tmp_path):
+    """Two coincident particles are closer than any table's inner point (LAMMPS would abort) and
+    give Lepton a NaN force: refused with a message that says what to use instead."""
+    from pyspam.errors import PyspamError
+    from pyspam.table import LeptonSpec
+
     x = uniform_lattice(14)
     x[1] = x[0]
+    for pair in (TableSpec(Lucy(6.0)), LeptonSpec(Lucy(6.0))):
+        with pytest.raises(PyspamError, match="particles 1 and 2 .*engine numpy") as err:
+            run_free_expansion(tmp_path, x, np.zeros_like(x), [0, 0], [14, 14], table=pair,
+                               dt=0.05, dump_every=10, frames=2)
+        assert "\n" not in str(err.value)
+
+
+def test_lammps_error_is_one_line_and_keeps_files(tmp_path):
+    """A LAMMPS abort mid-run (lost atoms at an absurd dt, with pyspam's own energy guard switched
+    off): LAMMPS's own message in one line, what to change, and the run directory keeps the log,
+    the input and the frames so far."""
+    scene = FreeExpansion(side=16)
+    st = scene.initial_state()
     with pytest.raises(LammpsError) as err:
-        run(tmp_path, x, np.zeros_like(x), [0, 0], [14, 14], frames=2)
+        run_free_expansion(tmp_path, st.x, st.v, st.box_lo, st.box_hi, table=TableSpec(Lucy(6.0)),
+                           dt=12.8, dump_every=1, frames=6, energy_threshold=math.inf)
     msg = str(err.value)
-    assert "\n" not in msg and "Pair distance < table inner cutoff" in msg
+    assert "\n" not in msg and "Lost atoms" in msg and "try --dt" in msg
     assert (tmp_path / LOG_FILE).exists() and (tmp_path / INPUT_FILE).exists()
+    assert (tmp_path / DUMP_FILE).read_text().count("ITEM: TIMESTEP") >= 1
+
+
+def test_energy_guard_stops_unstable_run(tmp_path):
+    """Past the stability limit the run stops at the step where the energy error passes the
+    threshold, names it, and suggests a dt from the stability estimate."""
+    from pyspam.errors import InstabilityError
+
+    scene = FreeExpansion(side=16)
+    st = scene.initial_state()
+    with pytest.raises(InstabilityError) as err:
+        run_free_expansion(tmp_path, st.x, st.v, st.box_lo, st.box_hi, table=TableSpec(Lucy(6.0)),
+                           dt=3.2, dump_every=4, frames=6)
+    assert err.value.step == 4
+    assert "step 4" in str(err.value) and "try --dt 0.2" in str(err.value)
 
 
 def test_template_takes_only_numbers_and_words():

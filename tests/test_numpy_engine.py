@@ -547,3 +547,17 @@ def test_run_rejects_bad_arrays_and_accepts_numpy_ints():
     state, rec = run(x, v, box, Lucy(6.0), ISO, 0.05, 0, 5)
     np.testing.assert_array_equal(state.x, x)
     assert len(rec.dump_steps) == 1
+
+
+def test_energy_guard_stops_an_unstable_numpy_run():
+    """The numpy engine's guard names the step where the energy error passes the threshold, at the
+    same step as LAMMPS's (tests/test_lammps_engine.py: step 4 at dt = 3.2, side 16)."""
+    from pyspam.errors import InstabilityError
+    from pyspam.scenes import FreeExpansion
+
+    scene = FreeExpansion(side=16)
+    st = scene.initial_state()
+    with pytest.raises(InstabilityError) as err:
+        run(st.x - st.box_lo, st.v, st.box, scene.kernel, IsomorphicIdealGas(), 3.2, 20, 4,
+            energy_threshold=1e-2)
+    assert err.value.step == 4 and "try --dt 0.2" in str(err.value)

@@ -19,6 +19,19 @@ def test_initial_energy_exactly_half_N(side, seed):
     np.testing.assert_allclose(st.v.sum(axis=0), 0.0, atol=1e-12)
 
 
+@pytest.mark.parametrize("energy", [0.45, 2.0, 50.0])
+def test_energy_per_particle_option(energy):
+    scene = FreeExpansion(side=16, energy=energy)
+    st = scene.initial_state()
+    rho = particle_fields(st.x - st.box_lo, st.v, st.box, scene.kernel)["rho"]
+    assert 0.5 * rho.sum() + 0.5 * np.sum(st.v**2) == pytest.approx(scene.n * energy, rel=1e-13)
+
+
+def test_energy_below_the_lattice_refused():
+    with pytest.raises(ParameterError, match="energy must be above the lattice's internal energy"):
+        FreeExpansion(side=16, energy=0.3).initial_state()
+
+
 def test_geometry():
     scene = FreeExpansion(side=16)
     st = scene.initial_state()
@@ -58,6 +71,8 @@ def test_frames_evenly_spaced_through_t_end():
     ({"seed": -1}, "seed must be an integer >= 0"),
     ({"grid": 0.0}, "grid must be a finite number > 0"),
     ({"grid": 1000.0}, "grid must be a spacing in"),
+    ({"energy": 0.0}, "energy must be a finite number > 0"),
+    ({"energy": math.nan}, "energy must be a finite number > 0"),
 ])
 def test_validation(kw, message):
     if message is None:
