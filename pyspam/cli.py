@@ -92,6 +92,14 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("--out", default=None, metavar="DIR",
                      help="run directory (default: a new runs/validate-L<side>-NNN)")
     val.add_argument("--force", action="store_true", help="overwrite a previous validation")
+    b = sub.add_parser("bench", help="studies of accuracy and stability",
+                       description="Work-precision and stability studies.")
+    bsub = b.add_subparsers(dest="study", required=True, parser_class=_Parser)
+    bs = bsub.add_parser("stability", help="stiff and extreme cases, each judged by its behaviour",
+                         description="Run the named stiff and extreme cases and write a report "
+                         "table (stability.csv, stability.md); exit status 1 if any behaves wrongly.")
+    bs.add_argument("--quick", action="store_true", help="small versions (about 10 s)")
+    bs.add_argument("--out", required=True, metavar="DIR", help="directory for the report")
     return p
 
 
@@ -105,6 +113,15 @@ def _run(args, command_line: str) -> int:
     from .runs import analyze, error_report, expand, summary_table
     from .scenes import FreeExpansion
 
+    if args.command == "bench" and args.study == "stability":
+        from .extremes import format_markdown, run_stability
+
+        rows = run_stability(args.out, quick=args.quick,
+                             progress=lambda msg: print(msg, file=sys.stderr))
+        print(format_markdown(rows), end="")
+        wrong = [r for r in rows if not r.ok]
+        print(f"{len(rows) - len(wrong)} of {len(rows)} behaved as promised; report in {args.out}")
+        return 1 if wrong else 0
     if args.command == "validate":
         from .validate import format_table, validate
 

@@ -264,6 +264,7 @@ def setup_commands(run_dir, x, v, box_lo, box_hi, pair: TableSpec | LeptonSpec) 
     the system and its pair potential (``system.in`` then the pair's template). A state with
     pairs LAMMPS cannot evaluate is refused first (:func:`check_close_pairs`)."""
     check_close_pairs(x, box_lo, box_hi, pair)
+    Path(run_dir).mkdir(parents=True, exist_ok=True)
     write_data_file(Path(run_dir) / DATA_FILE, x, v, box_lo, box_hi)
     pair.prepare(run_dir)
     return (fill_template("system", {"data_file": DATA_FILE, "m": pair.m})
@@ -390,7 +391,8 @@ def lammps_forces(run_dir, x, box_lo, box_hi, pair: TableSpec | LeptonSpec):
 
 def sample_trajectory(run_dir, x, v, box_lo, box_hi, pair: TableSpec | LeptonSpec, *, dt: float,
                       every: int, samples: int, reverse_at: int | None = None,
-                      skin: float = 1.0, timing: dict | None = None):
+                      skin: float = 1.0, neigh_every: int = 1, neigh_check: bool = True,
+                      timing: dict | None = None):
     """Velocity Verlet from ``(x, v)``; float64 positions and velocities after every ``every``
     steps, ``samples`` times (the start included as sample 0).
 
@@ -398,7 +400,9 @@ def sample_trajectory(run_dir, x, v, box_lo, box_hi, pair: TableSpec | LeptonSpe
     then retraces its path). Returns ``(X, V)``, each of shape (samples, N, 2), rows in id order;
     positions are LAMMPS's (wrapped at re-neighbouring: compare them by minimum image). If
     ``timing`` is a dict it receives ``run`` (seconds inside LAMMPS ``run`` commands after the
-    first set-up) and ``setup`` (start-up, input, first neighbour list and forces).
+    first set-up) and ``setup`` (start-up, input, first neighbour list and forces). The
+    neighbour list is checked every ``neigh_every`` steps and rebuilt when some atom moved more
+    than half the skin (``neigh_check``) or at every check (``neigh_check=False``).
     """
     run_dir = Path(run_dir).resolve()
     X, V = [], []
@@ -406,7 +410,9 @@ def sample_trajectory(run_dir, x, v, box_lo, box_hi, pair: TableSpec | LeptonSpe
     wall_run = 0.0
     with LammpsSession(run_dir) as s:
         s.commands(setup_commands(run_dir, x, v, box_lo, box_hi, pair))
-        s.commands([f"neighbor {float(skin):.17g} bin", "neigh_modify every 1 delay 0 check yes",
+        s.commands([f"neighbor {float(skin):.17g} bin",
+                    f"neigh_modify every {int(neigh_every)} delay 0 check "
+                    f"{'yes' if neigh_check else 'no'}",
                     f"timestep {float(dt):.17g}", "fix integrate all nve", "thermo 0", "run 0"])
         for k in range(samples):
             if k:
