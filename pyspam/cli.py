@@ -66,6 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--energy", type=_number, default=0.5,
                    help="total energy per particle, self terms included (default 0.5 = rho0 D^2/2; "
                    "larger makes a hot gas)")
+    e.add_argument("--reversal", type=_integer, default=0, metavar="K",
+                   help="also check time reversal: K steps out, velocities reversed, K back "
+                   "(the paper's accuracy check; reported beside the energy error)")
     e.add_argument("--out", default=None, metavar="DIR",
                    help="run directory (default: a new runs/expand-L<side>-NNN)")
     e.add_argument("--force", action="store_true", help="overwrite the outputs of a previous run")
@@ -105,7 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _flag(name: str) -> str:
     return "--" + name.replace("_", "-") if name in {
-        "side", "h", "dt", "t-end", "frames", "seed", "grid", "tau", "engine", "integrator", "pair", "energy"} else name
+        "side", "h", "dt", "t-end", "frames", "seed", "grid", "tau", "engine", "integrator", "pair", "energy", "reversal"} else name
 
 
 def _run(args, command_line: str) -> int:
@@ -137,7 +140,7 @@ def _run(args, command_line: str) -> int:
                               frames=args.frames, seed=args.seed, grid=args.grid,
                               energy=args.energy)
         report = expand(scene, args.out, engine=args.engine, integrator=args.integrator,
-                        pair=args.pair,
+                        pair=args.pair, reversal=args.reversal,
                         force=args.force, verbose=not args.quiet, command_line=command_line)
         print(f"run directory: {report.run_dir}  ({report.attrs['method']}, N = {scene.n}, "
               f"h = {scene.h:g}, dt = {scene.dt:g}, {scene.steps} steps, tau = {scene.tau:g})")

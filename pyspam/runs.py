@@ -20,7 +20,7 @@ from .kernels import Lucy
 from .lammps_engine import DUMP_FILE, INPUT_FILE, LOG_FILE, run_free_expansion
 from .plots import plot_entropy
 from .results import write_results
-from .scenes import FreeExpansion
+from .scenes import FreeExpansion, check_int
 from .stability import ENERGY_THRESHOLD
 from .table import LeptonSpec, TableSpec
 
@@ -152,17 +152,43 @@ def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progr
                      wall - rec.wall_time, info)
 
 
+def reversal_error(scene: FreeExpansion, state, engine: str, integrator: str, pair: str,
+                   steps: int, workdir: Path) -> float:
+    """The paper's accuracy check (Sec. IV): ``steps`` steps from the initial state, velocities
+    reversed, ``steps`` back; the largest distance from the start. Velocity Verlet returns to
+    round-off (amplified by chaos); RK4's error is its truncation error."""
+    from . import numpy_engine
+    from .lammps_engine import sample_trajectory
+
+    if engine == "lammps":
+        spec = (LeptonSpec if pair == "lepton" else TableSpec)(scene.kernel, m=scene.m, D=scene.D)
+        X, _ = sample_trajectory(workdir, state.x, state.v, state.box_lo, state.box_hi, spec,
+                                 dt=scene.dt, every=steps, samples=3, reverse_at=1,
+                                 skin=NEIGHBOUR_SKIN)
+        d = X[2] - state.x
+    else:
+        X, _ = numpy_engine.sample_trajectory(state.x - state.box_lo, state.v, state.box,
+                                              scene.kernel, dt=scene.dt, every=steps, samples=3,
+                                              reverse_at=1, integrator=integrator, m=scene.m,
+                                              skin=NEIGHBOUR_SKIN)
+        d = X[2] - (state.x - state.box_lo)
+    d -= state.box * np.floor(d / state.box + 0.5)
+    return float(np.max(np.hypot(d[:, 0], d[:, 1])))
+
+
 def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator: str = "verlet",
-           pair: str = "table", force: bool = False, verbose: bool = False,
+           pair: str = "table", reversal: int = 0, force: bool = False, verbose: bool = False,
            command_line: str = "") -> RunReport:
     """Run the free expansion, analyse its dump, write ``results.h5`` and ``entropy.png``.
 
     ``engine`` is ``"lammps"`` (the Lucy pair potential, velocity Verlet) or ``"numpy"`` (the SPAM
     form, ``integrator`` ``"verlet"`` or ``"rk4"``); both write the same dump and results layout.
     ``pair`` is how LAMMPS evaluates the potential: ``"table"`` (default) or ``"lepton"`` (exact).
+    ``reversal = K > 0`` adds the time-reversal check over K steps (:func:`reversal_error`).
     Bad parameters and an ``out`` that holds a run are refused before anything is written.
     """
     check_engine(engine, integrator, pair)
+    reversal = check_int("reversal", reversal, 0)
     t0 = time.perf_counter()
     new_run_dir(out, force, f"expand-L{scene.side}", create=False)  # refuse early
     state = scene.initial_state()
@@ -185,6 +211,14 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         if bar is not None:
             bar.close()
     t1 = time.perf_counter()
+    extra = {}
+    if reversal:
+        tic = time.perf_counter()
+        extra["reversal_steps"] = int(reversal)
+        extra["reversal_error"] = reversal_error(scene, state, engine, integrator, pair,
+                                                 int(reversal), run_dir / "reversal")
+        extra["wall_reversal"] = time.perf_counter() - tic
+        t1 = time.perf_counter()
     universe = open_dump(run_dir / DUMP_FILE, dt=scene.dt)
     res = analyze_universe(universe, scene.kernel, scene.m, scene.D, scene.grid, scene.tau, verbose)
     t2 = time.perf_counter()
@@ -196,7 +230,7 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         "energy_error_max": float(np.max(np.abs(series["energy_error"]))),
         "md_energy_error_max": float(np.max(np.abs(md.energy_error))),
         "wall_md": md.wall_md, "wall_md_setup": md.wall_setup, "wall_analysis": t2 - t1,
-        "command_line": command_line, **versions(), "complete": True,
+        "command_line": command_line, **versions(), **extra, "complete": True,
     }
     attrs["wall_total"] = time.perf_counter() - t0
     path = write_results(run_dir / RESULTS_FILE, attrs, series, force=force)
@@ -253,6 +287,8 @@ def error_report(attrs: dict) -> str:
                      f"{attrs['table_energy_error']:.1e} energy")
     elif "pair_style" in attrs:
         parts.append(f"forces exact ({attrs['pair_style']})")
+    if "reversal_error" in attrs:
+        parts.append(f"reversal {attrs['reversal_error']:.1e} over {attrs['reversal_steps']} steps")
     times = []
     if "wall_md" in attrs:
         times.append(f"MD {attrs['wall_md']:.1f} s")

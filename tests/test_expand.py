@@ -64,6 +64,22 @@ def test_cli_expand_and_analyze(tmp_path):
         np.testing.assert_allclose(again[key], series[key], rtol=1e-12, err_msg=key)
 
 
+@pytest.mark.parametrize("engine, integrator, bound", [("lammps", "verlet", 1e-12),
+                                                        ("numpy", "verlet", 1e-12),
+                                                        ("numpy", "rk4", 1e-6)])
+def test_reversal_check_reported(tmp_path, engine, integrator, bound):
+    """--reversal K: the paper's accuracy check, stored and printed beside the energy error.
+    Verlet returns to round-off; RK4's error is its truncation error (small but not round-off)."""
+    p = run_cli("expand", "--side", 10, "--t-end", 0.2, "--frames", 2, "--engine", engine,
+                "--integrator", integrator, "--reversal", 100, "--out", tmp_path / "r", "--quiet")
+    assert p.returncode == 0, p.stderr
+    attrs, _ = read_results(tmp_path / "r" / "results.h5")
+    assert attrs["reversal_steps"] == 100 and 0 <= attrs["reversal_error"] < bound
+    if integrator == "rk4":
+        assert attrs["reversal_error"] > 1e-12
+    assert "reversal" in p.stdout.splitlines()[-1]
+
+
 def test_default_and_relative_run_directories(tmp_path):
     """Without --out, a new runs/expand-L<side>-NNN under the working directory; never reused."""
     for k in (1, 2):
@@ -110,6 +126,7 @@ def test_existing_output_is_never_overwritten(tmp_path):
     (["--pair", "spline"], "--pair must be one of table, lepton"),
     (["--engine", "numpy", "--pair", "lepton"], "--pair must be left at its default"),
     (["--energy", "-1"], "--energy must be a finite number > 0"),
+    (["--reversal", "-3"], "--reversal must be an integer >= 0"),
     (["--energy", "0.2"], "--energy must be above the lattice's internal energy"),
 ])
 def test_bad_expand_input(tmp_path, args, needle):
