@@ -265,9 +265,13 @@ class SPAMAnalysis(AnalysisBase):
     def _single_frame(self):
         ts = self._ts
         if not ts.has_velocities:
-            raise DumpError(f"frame {ts.frame} has no velocities (the analysis needs vx, vy)")
-        q = frame_quantities(self._ag.positions, self._ag.velocities, ts.dimensions[:2],
-                             self.kernel, self.m, self.D, self.grid_spacing)
+            raise DumpError(f"dump: frame {ts.frame} has no velocities (the analysis needs vx, vy)")
+        x, v = self._ag.positions, self._ag.velocities
+        if not (np.all(np.isfinite(x[:, :2])) and np.all(np.isfinite(v[:, :2]))):
+            raise DumpError(f"dump: frame {ts.frame} (step {ts.data.get('step', '?')}) has non-finite "
+                            "positions or velocities")
+        q = frame_quantities(x, v, ts.dimensions[:2], self.kernel, self.m, self.D,
+                             self.grid_spacing)
         row = self._frame_index
         for k, val in q.items():
             self._rows[k][row] = val

@@ -72,6 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", default=None, metavar="DIR",
                    help="run directory (default: a new runs/expand-L<side>-NNN)")
     e.add_argument("--force", action="store_true", help="overwrite the outputs of a previous run")
+    e.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue an interrupted run from its last checkpoint (its parameters "
+                   "come from DIR/run.json; give no other run options)")
     e.add_argument("--quiet", action="store_true", help="no progress bars")
 
     a = sub.add_parser("analyze", help="analyse a LAMMPS text dump (id, x, y, z, vx, vy, vz)",
@@ -103,6 +106,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "table (stability.csv, stability.md); exit status 1 if any behaves wrongly.")
     bs.add_argument("--quick", action="store_true", help="small versions (about 10 s)")
     bs.add_argument("--out", required=True, metavar="DIR", help="directory for the report")
+    from .accuracy import add_accuracy_parser
+
+    add_accuracy_parser(bsub)
     return p
 
 
@@ -111,11 +117,16 @@ def _flag(name: str) -> str:
         "side", "h", "dt", "t-end", "frames", "seed", "grid", "tau", "engine", "integrator", "pair", "energy", "reversal"} else name
 
 
-def _run(args, command_line: str) -> int:
+def _run(args, command_line: str, argv) -> int:
     from .kernels import check_positive
-    from .runs import analyze, error_report, expand, summary_table
+    from .errors import ParameterError
+    from .runs import analyze, error_report, expand, resume, summary_table
     from .scenes import FreeExpansion
 
+    if args.command == "bench" and args.study == "accuracy":
+        from .accuracy import accuracy_main
+
+        return accuracy_main(args, command_line)
     if args.command == "bench" and args.study == "stability":
         from .extremes import format_markdown, run_stability
 
@@ -135,7 +146,15 @@ def _run(args, command_line: str) -> int:
         print(f"{len(checks) - len(failed)} of {len(checks)} checks passed or informed, "
               f"{len(failed)} failed; table in {run_dir / 'validation.csv'}")
         return 1 if failed else 0
-    if args.command == "expand":
+    if args.command == "expand" and args.resume is not None:
+        given = [a.split("=")[0] for a in argv if a.startswith("--")
+                 and a.split("=")[0] not in ("--resume", "--quiet")]
+        if given:
+            raise ParameterError("--resume", "given alone (the run's parameters are in its "
+                                 "run.json)", " ".join(given))
+        report = resume(args.resume, verbose=not args.quiet, command_line=command_line)
+        print(f"run directory: {report.run_dir}  (resumed, {report.attrs['method']})")
+    elif args.command == "expand":
         scene = FreeExpansion(side=args.side, h=args.h, dt=args.dt, t_end=args.t_end,
                               frames=args.frames, seed=args.seed, grid=args.grid,
                               energy=args.energy)
@@ -164,7 +183,7 @@ def main(argv=None) -> int:
     prog = f"pyspam {args.command}"
     command_line = shlex.join(["pyspam", *argv])
     try:
-        return _run(args, command_line)
+        return _run(args, command_line, argv)
     except ParameterError as exc:
         print(f"{prog}: {_flag(exc.name)} must be {exc.allowed}, got {exc.got!r}", file=sys.stderr)
         return exc.exit_status
@@ -179,6 +198,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # a full disk, a permission: one line, the run directory says the rest
+        print(f"{prog}: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

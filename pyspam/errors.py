@@ -52,3 +52,12 @@ class InstabilityError(PyspamError, RuntimeError):
     def __init__(self, message: str, step: int | None = None):
         self.step = step
         super().__init__(message)
+
+
+class Interrupted(PyspamError):
+    """The run was stopped by SIGINT or SIGTERM at a safe point; the work so far was kept."""
+
+    def __init__(self, message: str, signum: int = 2, step: int | None = None):
+        self.signum, self.step = signum, step
+        self.exit_status = 128 + signum
+        super().__init__(message)

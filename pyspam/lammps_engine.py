@@ -17,6 +17,7 @@ import contextlib
 import ctypes
 import importlib.metadata
 import importlib.resources
+import json
 import math
 import numbers
 import os
@@ -29,12 +30,16 @@ from pathlib import Path
 import numpy as np
 
 from .errors import LammpsError, ParameterError, SetupError
+from .results import write_json_atomic
 from .table import LeptonSpec, TableSpec
 
 INPUT_FILE = "in.lammps"
 LOG_FILE = "log.lammps"
 DATA_FILE = "initial.data"
 DUMP_FILE = "trajectory.lammpstrj"
+DUMP_PART = DUMP_FILE + ".part"
+CHECKPOINT_FILE = "checkpoint.json"
+CHECKPOINT_RESTARTS = ("checkpoint-a.restart", "checkpoint-b.restart")
 
 #: strings allowed into a template: one word of letters, digits and ``_ . -`` (file names we chose,
 #: style names from fixed lists). Anything else (spaces, quotes, ``$``, ``&``, ``#``) is refused.
@@ -140,20 +145,31 @@ class LammpsSession:
     Use as a context manager; LAMMPS's working directory is the run directory while it is open.
     """
 
-    def __init__(self, run_dir, *, threads: int = 1):
+    def __init__(self, run_dir, *, append: bool = False):
         self.run_dir = Path(run_dir).resolve()
         self._stack = contextlib.ExitStack()
         self.lmp = None
-        self.threads = threads
+        self.append = append
 
     def __enter__(self):
         lammps = load_lammps()
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self._stack.enter_context(_working_directory(self.run_dir))
-        self._input = self._stack.enter_context(open(INPUT_FILE, "w"))
-        self.lmp = lammps(cmdargs=["-log", LOG_FILE, "-screen", "none", "-nocite"])
+        self._input = self._stack.enter_context(open(INPUT_FILE, "a" if self.append else "w"))
+        if self.append:  # a resumed run continues the log rather than replacing it
+            self.lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+            self.lmp.command(f"log {LOG_FILE} append")
+        else:
+            self.lmp = lammps(cmdargs=["-log", LOG_FILE, "-screen", "none", "-nocite"])
         self._stack.callback(self.lmp.close)
         return self
+
+    def close_dumps(self) -> None:
+        """Flush and close LAMMPS's dump files (so they can be finalised while LAMMPS lives)."""
+        try:
+            self.command("undump trajectory")
+        except LammpsError:
+            pass  # no dump defined yet
 
     def __exit__(self, *exc):
         self._stack.close()
@@ -287,17 +303,50 @@ def _explain(exc: LammpsError, dt: float, h: float, rho_max: float, v_max: float
     return LammpsError(f"{msg}; {hint}")
 
 
+def finalize_dump(run_dir, n_atoms: int, keep_frames: int | None = None) -> int:
+    """Move the dump being written (``.part``) to its final name, cut to whole frames (at most
+    ``keep_frames``); returns the number of frames kept. A reader never sees a half-written
+    frame under the final name."""
+    run_dir = Path(run_dir)
+    part, final = run_dir / DUMP_PART, run_dir / DUMP_FILE
+    if not part.exists():
+        return 0
+    per_frame = n_atoms + 9
+    with open(part, "rb+") as fh:
+        offset, lines = 0, 0
+        kept = 0
+        for line in fh:
+            lines += 1
+            offset += len(line)
+            if lines % per_frame == 0:
+                kept += 1
+                good = offset
+                if keep_frames is not None and kept >= keep_frames:
+                    break
+        if kept == 0:
+            good = 0
+        fh.truncate(good)
+    os.replace(part, final)
+    return kept
+
+
 def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | LeptonSpec, dt: float,
                        dump_every: int, frames: int, skin: float = 1.0, progress=None,
                        energy_threshold: float | None = None, rho_max: float = 1.0,
-                       v_max: float | None = None) -> MDResult:
+                       v_max: float | None = None, resume: bool = False,
+                       stop=None) -> MDResult:
     """Run the Lucy MD with velocity Verlet and dump ``frames`` frames, ``dump_every`` steps apart.
+
+    Each frame interval is one LAMMPS ``run`` (with its set-up), followed by a checkpoint (a
+    restart file and ``checkpoint.json`` with the thermo so far), so an interrupted run resumes
+    from its last frame and, being the same sequence of runs, reproduces the uninterrupted one
+    bit for bit.
 
     Parameters
     ----------
     run_dir : path
-        Directory (created if needed); receives ``in.lammps``, ``log.lammps``, the data, table and
-        dump files.
+        Directory (created if needed); receives ``in.lammps``, ``log.lammps``, the data, table,
+        checkpoint and dump files (the dump is ``trajectory.lammpstrj.part`` until the run ends).
     x, v : ndarray, shape (N, 2)
         Initial positions and velocities (lattice spacings, per time unit m/(D rho0)).
     box_lo, box_hi : array_like, shape (2,)
@@ -321,8 +370,14 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
     rho_max, v_max : float
         Densest state and fastest speed expected, for the stability estimate in messages
         (``v_max`` defaults to the initial fastest speed, at least sqrt(2) c0).
+    resume : bool
+        Continue from ``run_dir``'s last checkpoint (``x`` and ``v`` then only give N).
+    stop : pyspam.interrupt.StopRequest, optional
+        If a signal arrives, LAMMPS is told to stop (its soft timeout) and
+        :class:`~pyspam.errors.Interrupted` is raised at the end of that chunk; the dump keeps
+        the frames completed and the checkpoint the last of them.
     """
-    from .errors import InstabilityError
+    from .errors import InstabilityError, Interrupted
     from .stability import ENERGY_THRESHOLD, instability_message
 
     run_dir = Path(run_dir).resolve()  # LAMMPS works inside it; relative paths would break
@@ -333,42 +388,90 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
         v_max = max(float(np.max(np.hypot(v[:, 0], v[:, 1]))), math.sqrt(2.0) * table.D)
     e_self = 0.5 * n * table.m * table.D**2 * table.kernel.w0
     t0 = time.perf_counter()
-    lines = setup_commands(run_dir, x, v, box_lo, box_hi, table) + fill_template(
-        "free_expansion", {"skin": skin, "dt": dt, "dump_every": dump_every, "dump_file": DUMP_FILE})
-    rec = {k: [] for k in ("step", "pe", "ke", "press")}
-    wall_md = 0.0
-    with LammpsSession(run_dir) as s:
+    ckpt_file = run_dir / CHECKPOINT_FILE
+    if resume:
+        ckpt = json.loads(ckpt_file.read_text())
+        first = ckpt["frame"] + 1
+        rec = {k: list(ckpt[k]) for k in ("step", "pe", "ke", "press")}
+        wall_md = float(ckpt["wall_md"])
+        if (run_dir / DUMP_FILE).exists():
+            os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
+        # keep the frames up to the checkpoint's; the resumed dump starts after it (delay)
+        finalize_dump(run_dir, n, keep_frames=ckpt["frame"] + 1)
+        os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
+        table.prepare(run_dir)
+        lines = (["# --- resumed from the checkpoint at step %d ---" % ckpt["checkpoint_step"]]
+                 + fill_template("resume", {"restart_file": ckpt["restart_file"]})
+                 + fill_template(table.template, table.template_values()))
+    else:
+        first, ckpt = 0, None
+        rec = {k: [] for k in ("step", "pe", "ke", "press")}
+        wall_md = 0.0
+        lines = setup_commands(run_dir, x, v, box_lo, box_hi, table)
+    lines += fill_template("free_expansion", {"skin": skin, "dt": dt, "dump_every": dump_every,
+                                              "dump_file": DUMP_PART,
+                                              "append": "yes" if resume else "no",
+                                              "dump_delay": ckpt["checkpoint_step"] + 1
+                                              if resume else 0})
+    on_signal = None
+    with LammpsSession(run_dir, append=resume) as s:
         version = str(s.lmp.version())
-        s.commands(lines)
-        terr = table.measured_error(run_dir)
-        for frame in range(frames):
-            tic = time.perf_counter()
-            try:
-                s.command("run 0" if frame == 0 else f"run {int(dump_every)} pre no post no")
-            except LammpsError as exc:
-                raise _explain(exc, dt, h, rho_max, v_max) from None
-            wall_md += time.perf_counter() - tic
-            step = int(s.lmp.get_thermo("step"))
-            if frame == 0:
-                e0 = s.thermo("pe") + s.thermo("ke") + e_self
-            if frame == 0 and math.isfinite(threshold):
-                s.commands(fill_template("guard", {
-                    "e_self": e_self, "e0": e0, "threshold": threshold,
-                    "check_every": max(1, min(int(dump_every), 10))}))
-            elif math.isfinite(threshold) and (step != frame * dump_every
-                                               or s.lmp.extract_variable("unstable") > 0.5):
-                # fix halt stopped the run, or the chunk ended on the step it would have
-                drift = s.lmp.extract_variable("e_drift")
-                what = (f"energy error {drift:.2e} > {threshold:g}" if math.isfinite(drift)
-                        else "the energy is not finite")
-                raise InstabilityError(instability_message(step, step * dt, what, dt, h, rho_max,
-                                                           v_max), step)
-            rec["step"].append(step)
-            for k in ("pe", "ke", "press"):
-                rec[k].append(s.thermo(k))
-            if progress is not None:
-                progress(frame + 1, frames)
-        xf, vf = s.atoms_by_id("x"), s.atoms_by_id("v")
+        if stop is not None:
+            on_signal = s.lmp.force_timeout
+            stop.on_signal(on_signal)
+        try:
+            s.commands(lines)
+            terr = table.measured_error(run_dir)
+            e0 = ckpt["e0"] if ckpt else None
+            guarded = False
+            for frame in range(first, frames):
+                if e0 is not None and not guarded and math.isfinite(threshold):
+                    s.commands(fill_template("guard", {
+                        "e_self": e_self, "e0": e0, "threshold": threshold,
+                        "check_every": max(1, min(int(dump_every), 10))}))
+                    guarded = True
+                tic = time.perf_counter()
+                try:
+                    s.command("run 0" if frame == 0 else f"run {int(dump_every)}")
+                except LammpsError as exc:
+                    raise _explain(exc, dt, h, rho_max, v_max) from None
+                wall_md += time.perf_counter() - tic
+                step = int(s.lmp.get_thermo("step"))
+                if stop is not None and stop.requested and step != frame * dump_every:
+                    raise Interrupted(f"interrupted by {stop.describe()} at step {step}",
+                                      stop.signum, step)
+                if frame == 0:
+                    e0 = s.thermo("pe") + s.thermo("ke") + e_self
+                elif guarded and (step != frame * dump_every
+                                  or s.lmp.extract_variable("unstable") > 0.5):
+                    # fix halt stopped the run, or the chunk ended on the step it would have
+                    drift = s.lmp.extract_variable("e_drift")
+                    what = (f"energy error {drift:.2e} > {threshold:g}" if math.isfinite(drift)
+                            else "the energy is not finite")
+                    raise InstabilityError(instability_message(step, step * dt, what, dt, h,
+                                                               rho_max, v_max), step)
+                rec["step"].append(step)
+                rec["pe"].append(s.thermo("pe"))
+                rec["press"].append(s.thermo("press"))
+                # KE summed here in id order: LAMMPS's own reduction (in memory order) can differ
+                # in the last bit after a restart, and resumed runs must be bit-identical
+                vel = s.atoms_by_id("v")
+                rec["ke"].append(0.5 * table.m * float(np.sum(vel * vel)))
+                restart = CHECKPOINT_RESTARTS[frame % 2]
+                s.command(f"write_restart {restart}")
+                write_json_atomic(ckpt_file, {"frame": frame, "checkpoint_step": step, "restart_file": restart,
+                                        "e0": e0, "wall_md": wall_md, **rec})
+                if progress is not None:
+                    progress(frame + 1, frames)
+                if stop is not None and stop.requested:
+                    raise Interrupted(f"interrupted by {stop.describe()} at step {step}",
+                                      stop.signum, step)
+            xf, vf = s.atoms_by_id("x"), s.atoms_by_id("v")
+        finally:
+            if on_signal is not None:
+                stop.remove(on_signal)
+            s.close_dumps()
+            finalize_dump(run_dir, n)
     wall_setup = time.perf_counter() - t0 - wall_md
     arrays = {k: np.array(val) for k, val in rec.items()}
     return MDResult(step=arrays["step"], pe=arrays["pe"], ke=arrays["ke"], press=arrays["press"],

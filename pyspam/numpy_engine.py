@@ -901,6 +901,9 @@ def run(
     energy_threshold=None,
     rho_max=1.0,
     v_max=None,
+    start=None,
+    on_frame=None,
+    stop=None,
 ):
     """Integrate the SPAM equations of motion with a fixed time step.
 
@@ -937,6 +940,16 @@ def run(
         threshold or is not finite (keyword only).
     rho_max, v_max : float, optional
         Densest state and fastest speed expected, for the stability estimate in that message.
+    start : dict, optional
+        Resume from a checkpoint: ``x``, ``v``, ``t``, ``step`` of the last frame and the lists
+        ``frames``, ``times``, ``internal``, ``kinetic`` up to it (as given to ``on_frame``).
+        The forces are recomputed from ``x``, which gives bit-identical continuations (a fresh
+        neighbour list gives the same forces as a cached one).
+    on_frame : callable, optional
+        ``on_frame(state, records)`` after each frame is written (for checkpoints).
+    stop : pyspam.interrupt.StopRequest, optional
+        Checked after each frame: if a signal arrived, :class:`~pyspam.errors.Interrupted` is
+        raised there.
 
     Returns
     -------
@@ -960,6 +973,9 @@ def run(
     lo = (0.0, 0.0)
     hi = (float(box[0]), float(box[1]))
     frames, times, internal, kinetic = [], [], [], []
+    if start is not None:
+        frames, times = list(start["frames"]), list(start["times"])
+        internal, kinetic = list(start["internal"]), list(start["kinetic"])
 
     def frame(state: State) -> None:
         e = force.energy(state.x, state.v)
@@ -971,15 +987,28 @@ def run(
             write_frame(dump, state.step, lo, hi, wrap_positions(state.x, box), state.v)
         if progress is not None:
             progress(state.step, steps)
+        if on_frame is not None:
+            on_frame(state, {"frames": frames, "times": times, "internal": internal,
+                             "kinetic": kinetic})
+        if stop is not None and stop.requested:
+            from .errors import Interrupted
+
+            raise Interrupted(f"interrupted by {stop.describe()} at step {state.step}",
+                              stop.signum, state.step)
 
     t0 = time.perf_counter()
-    state = init_state(x0, v0, force)
-    frame(state)
+    if start is None:
+        state = init_state(x0, v0, force)
+        frame(state)
+    else:
+        state = init_state(np.asarray(start["x"], float), np.asarray(start["v"], float), force,
+                           t=float(start["t"]))
+        state = State(x=state.x, v=state.v, t=state.t, a=state.a, step=int(start["step"]))
     e0 = internal[0] + kinetic[0]
     check_every = max(1, min(dump_every, 10))
     if v_max is None:
         v_max = max(float(np.max(np.hypot(v0[:, 0], v0[:, 1]))), math.sqrt(2.0))
-    for _ in range(steps):
+    while state.step < steps:
         state = step_fn(state, dt, force)
         if state.step % dump_every == 0:
             frame(state)

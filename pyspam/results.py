@@ -81,6 +81,17 @@ def write_results(path, attrs: dict, series: dict, *, force: bool = False) -> Pa
     return path
 
 
+def write_json_atomic(path, data: dict) -> Path:
+    """Write ``data`` as JSON under a temporary name and rename it into place."""
+    import json
+
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
+    os.replace(tmp, path)
+    return path
+
+
 def read_results(path) -> tuple[dict, dict]:
     """Return ``(attrs, series)`` of a results file as plain dicts of Python values and arrays."""
     with h5py.File(path, "r") as f:

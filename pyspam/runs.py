@@ -5,7 +5,10 @@
 
 from __future__ import annotations
 
+import json
+import os
 import platform
+import shlex
 import sys
 import time
 from dataclasses import dataclass
@@ -19,7 +22,7 @@ from .errors import LammpsError, OutputExistsError, ParameterError
 from .kernels import Lucy
 from .lammps_engine import DUMP_FILE, INPUT_FILE, LOG_FILE, run_free_expansion
 from .plots import plot_entropy
-from .results import write_results
+from .results import write_json_atomic, write_results
 from .scenes import FreeExpansion, check_int
 from .stability import ENERGY_THRESHOLD
 from .table import LeptonSpec, TableSpec
@@ -28,7 +31,9 @@ RESULTS_FILE = "results.h5"
 NEIGHBOUR_SKIN = 1.0
 PLOT_FILE = "entropy.png"
 #: files a run writes; an existing run directory holding any of them is refused without ``force``
-RUN_OUTPUTS = (RESULTS_FILE, DUMP_FILE, LOG_FILE, INPUT_FILE, PLOT_FILE)
+RUN_FILE = "run.json"
+RUN_OUTPUTS = (RESULTS_FILE, DUMP_FILE, DUMP_FILE + ".part", LOG_FILE, INPUT_FILE, PLOT_FILE,
+               RUN_FILE)
 
 
 def versions() -> dict:
@@ -115,7 +120,8 @@ def check_engine(engine: str, integrator: str, pair: str = "table") -> None:
                              "evaluates the exact kernel)", pair)
 
 
-def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress) -> EngineRun:
+def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress, *,
+               resume: bool = False, stop=None) -> EngineRun:
     if pair == "lepton":
         table = LeptonSpec(scene.kernel, m=scene.m, D=scene.D)
         extra = {}
@@ -124,25 +130,49 @@ def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress) 
         extra = {"table_style": table.style, "table_n": table.n, "table_r_inner": table.r_inner}
     md = run_free_expansion(run_dir, state.x, state.v, state.box_lo, state.box_hi, table=table,
                             dt=scene.dt, dump_every=scene.dump_every, frames=scene.frames,
-                            skin=NEIGHBOUR_SKIN, progress=progress)
+                            skin=NEIGHBOUR_SKIN, progress=progress, resume=resume, stop=stop)
     info = {"engine": "lammps", "integrator": "verlet", "pair_style": table.pair_style,
             "method": f"lammps-verlet-{table.name}", **extra, **md.table_error}
     return EngineRun(md.step, md.E_total, md.x_final, md.v_final, md.wall_md, md.wall_setup, info)
 
 
-def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progress) -> EngineRun:
+NUMPY_CHECKPOINT = "checkpoint.npz"
+
+
+def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progress, *,
+              resume: bool = False, stop=None) -> EngineRun:
+    """The numpy engine with a checkpoint (``checkpoint.npz``, written atomically) at every frame."""
     from . import numpy_engine
     from .eos import IsomorphicIdealGas
+    from .lammps_engine import DUMP_PART, finalize_dump
+
+    ckpt_path = run_dir / NUMPY_CHECKPOINT
+    start = None
+    if resume:
+        with np.load(ckpt_path) as z:
+            start = {k: z[k] for k in z.files}
+        if (run_dir / DUMP_FILE).exists():
+            os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
+        finalize_dump(run_dir, scene.n, keep_frames=len(start["frames"]))
+        os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
+
+    def checkpoint(st, records):
+        tmp = run_dir / f".{NUMPY_CHECKPOINT}.tmp.npz"
+        np.savez(tmp, x=st.x, v=st.v, t=st.t, step=st.step, **records)
+        os.replace(tmp, ckpt_path)
 
     t0 = time.perf_counter()
-    with open(run_dir / DUMP_FILE, "w") as dump:
-        final, rec = numpy_engine.run(
-            state.x - state.box_lo, state.v, state.box, scene.kernel,
-            IsomorphicIdealGas(D=scene.D, m=scene.m), scene.dt, scene.steps, scene.dump_every,
-            integrator=integrator, m=scene.m, dump=dump, skin=NEIGHBOUR_SKIN,
-            energy_threshold=ENERGY_THRESHOLD,
-            progress=(lambda k, n: progress(k // scene.dump_every + 1, scene.frames))
-            if progress else None)
+    try:
+        with open(run_dir / DUMP_PART, "a" if resume else "w") as dump:
+            final, rec = numpy_engine.run(
+                state.x - state.box_lo, state.v, state.box, scene.kernel,
+                IsomorphicIdealGas(D=scene.D, m=scene.m), scene.dt, scene.steps, scene.dump_every,
+                integrator=integrator, m=scene.m, dump=dump, skin=NEIGHBOUR_SKIN,
+                energy_threshold=ENERGY_THRESHOLD, start=start, on_frame=checkpoint, stop=stop,
+                progress=(lambda k, n: progress(k // scene.dump_every + 1, scene.frames))
+                if progress else None)
+    finally:
+        finalize_dump(run_dir, scene.n)
     wall = time.perf_counter() - t0
     info = {"engine": "numpy", "integrator": integrator, "pair_style": "spam-form (exact Lucy)",
             "method": f"numpy-{integrator}", "table_force_error": 0.0, "table_energy_error": 0.0,
@@ -176,9 +206,30 @@ def reversal_error(scene: FreeExpansion, state, engine: str, integrator: str, pa
     return float(np.max(np.hypot(d[:, 0], d[:, 1])))
 
 
+def _resume_hint(run_dir: Path) -> str:
+    return f"resume with: pyspam expand --resume {shlex.quote(str(run_dir))}"
+
+
+def _partial_results(run_dir: Path, scene: FreeExpansion, base_attrs: dict, reason: str,
+                     step: int | None) -> Path | None:
+    """Analyse the frames dumped so far and write results.h5 marked incomplete (or nothing, if
+    not even one frame was written)."""
+    dump = run_dir / DUMP_FILE
+    if not dump.exists() or dump.stat().st_size == 0:
+        return None
+    res = analyze_universe(open_dump(dump, dt=scene.dt), scene.kernel, scene.m, scene.D,
+                           scene.grid, scene.tau)
+    series = {k: res[k] for k in SERIES}
+    attrs = {**base_attrs, "complete": False, "incomplete_reason": reason,
+             "last_step": -1 if step is None else int(step),
+             "frames_analysed": len(series["step"]),
+             "energy_error_max": float(np.max(np.abs(series["energy_error"])))}
+    return write_results(run_dir / RESULTS_FILE, attrs, series, force=True)
+
+
 def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator: str = "verlet",
            pair: str = "table", reversal: int = 0, force: bool = False, verbose: bool = False,
-           command_line: str = "") -> RunReport:
+           command_line: str = "", resume: bool = False) -> RunReport:
     """Run the free expansion, analyse its dump, write ``results.h5`` and ``entropy.png``.
 
     ``engine`` is ``"lammps"`` (the Lucy pair potential, velocity Verlet) or ``"numpy"`` (the SPAM
@@ -186,13 +237,29 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     ``pair`` is how LAMMPS evaluates the potential: ``"table"`` (default) or ``"lepton"`` (exact).
     ``reversal = K > 0`` adds the time-reversal check over K steps (:func:`reversal_error`).
     Bad parameters and an ``out`` that holds a run are refused before anything is written.
+
+    SIGINT and SIGTERM stop the run at its next safe point: the frames dumped so far are analysed
+    into a ``results.h5`` marked incomplete, and :class:`~pyspam.errors.Interrupted` is raised
+    (LAMMPS errors and instabilities keep their frames the same way). ``resume=True`` (see
+    :func:`resume`) continues ``out`` from its last checkpoint and gives the same results as an
+    uninterrupted run, bit for bit (serial, same machine).
     """
+    from .errors import InstabilityError, Interrupted, PyspamError
+    from .interrupt import StopRequest
+
     check_engine(engine, integrator, pair)
     reversal = check_int("reversal", reversal, 0)
     t0 = time.perf_counter()
-    new_run_dir(out, force, f"expand-L{scene.side}", create=False)  # refuse early
+    if not resume:
+        new_run_dir(out, force, f"expand-L{scene.side}", create=False)  # refuse early
     state = scene.initial_state()
-    run_dir = new_run_dir(out, force, f"expand-L{scene.side}")
+    run_dir = Path(out) if resume else new_run_dir(out, force, f"expand-L{scene.side}")
+    options = {"engine": engine, "integrator": integrator, "pair": pair, "reversal": reversal}
+    if not resume:
+        write_json_atomic(run_dir / RUN_FILE, {"scene": scene.arguments(), "options": options,
+                                               "command_line": command_line})
+        (run_dir / RESULTS_FILE).unlink(missing_ok=True)  # --force: no stale results remain
+    base_attrs = {**scene.parameters(), **options, "command_line": command_line, **versions()}
     bar = None
     if verbose:
         from MDAnalysis.lib.log import ProgressBar
@@ -200,16 +267,28 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         bar = ProgressBar(total=scene.frames, desc=f"{engine} MD (frames)", unit="frame")
     progress = (lambda k, n: bar.update(k - bar.n)) if bar else None
     try:
-        if engine == "lammps":
-            md = run_lammps(scene, run_dir, state, pair, progress)
-        else:
-            md = run_numpy(scene, run_dir, state, integrator, progress)
-    except LammpsError as exc:
-        exc.run_dir = run_dir
-        raise
-    finally:
+        with StopRequest() as stop:
+            if engine == "lammps":
+                md = run_lammps(scene, run_dir, state, pair, progress, resume=resume, stop=stop)
+            else:
+                md = run_numpy(scene, run_dir, state, integrator, progress, resume=resume,
+                               stop=stop)
+    except (Interrupted, LammpsError, InstabilityError) as exc:
         if bar is not None:
             bar.close()
+        exc.run_dir = run_dir
+        reason = f"{type(exc).__name__}: {exc}"
+        try:
+            kept = _partial_results(run_dir, scene, base_attrs, reason, getattr(exc, "step", None))
+        except PyspamError:
+            kept = None
+        what = f"{RESULTS_FILE} (incomplete) holds the frames so far" if kept else "no frame kept"
+        if isinstance(exc, Interrupted):
+            raise Interrupted(f"{exc}; {what}; {_resume_hint(run_dir)}", exc.signum,
+                              exc.step) from None
+        raise
+    if bar is not None:
+        bar.close()
     t1 = time.perf_counter()
     extra = {}
     if reversal:
@@ -219,24 +298,57 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
                                                  int(reversal), run_dir / "reversal")
         extra["wall_reversal"] = time.perf_counter() - tic
         t1 = time.perf_counter()
-    universe = open_dump(run_dir / DUMP_FILE, dt=scene.dt)
-    res = analyze_universe(universe, scene.kernel, scene.m, scene.D, scene.grid, scene.tau, verbose)
+    try:
+        universe = open_dump(run_dir / DUMP_FILE, dt=scene.dt)
+        res = analyze_universe(universe, scene.kernel, scene.m, scene.D, scene.grid, scene.tau,
+                               verbose)
+    except Exception as exc:  # the MD is done: say how to redo only the analysis
+        grid = "off" if scene.grid is None else f"{scene.grid:g}"
+        raise PyspamError(
+            f"the analysis failed ({type(exc).__name__}: {' '.join(str(exc).split())}); the dump "
+            f"and log are in {run_dir}; re-run the analysis alone with: pyspam analyze "
+            f"{shlex.quote(str(run_dir / DUMP_FILE))} --h {scene.h:g} --dt {scene.dt:g} --tau "
+            f"{scene.tau:g} --grid {grid} --out {shlex.quote(str(run_dir / RESULTS_FILE))}"
+        ) from None
     t2 = time.perf_counter()
     series = {k: res[k] for k in SERIES}
     series["E_total_md"] = md.E_total
     attrs = {
-        **scene.parameters(), **md.info, "neighbour_skin": NEIGHBOUR_SKIN,
-        "E_total_initial_exact": 0.5 * scene.n * scene.rho0 * scene.D**2,
+        **base_attrs, **md.info, "neighbour_skin": NEIGHBOUR_SKIN,
+        "E_total_initial_exact": scene.n * scene.energy,
         "energy_error_max": float(np.max(np.abs(series["energy_error"]))),
         "md_energy_error_max": float(np.max(np.abs(md.energy_error))),
         "wall_md": md.wall_md, "wall_md_setup": md.wall_setup, "wall_analysis": t2 - t1,
-        "command_line": command_line, **versions(), **extra, "complete": True,
+        **extra, "complete": True, "resumed": bool(resume),
     }
     attrs["wall_total"] = time.perf_counter() - t0
-    path = write_results(run_dir / RESULTS_FILE, attrs, series, force=force)
+    path = write_results(run_dir / RESULTS_FILE, attrs, series, force=True)
     plot_entropy(series, run_dir / PLOT_FILE,
                  f"free expansion, N = {scene.n}, h = {scene.h:g}, {md.info['method']}")
     return RunReport(run_dir, path, attrs, series)
+
+
+def resume(run_dir, *, verbose: bool = False, command_line: str = "") -> RunReport:
+    """Continue an interrupted ``pyspam expand`` run from its last checkpoint."""
+    run_dir = Path(run_dir)
+    spec = run_dir / RUN_FILE
+    if not spec.is_file():
+        raise OutputExistsError(f"resume: {str(run_dir)!r} holds no pyspam run ({RUN_FILE} missing)")
+    data = json.loads(spec.read_text())
+    opts = data["options"]
+    ckpt = run_dir / ("checkpoint.json" if opts["engine"] == "lammps" else NUMPY_CHECKPOINT)
+    if not ckpt.is_file():
+        raise OutputExistsError(f"resume: {str(run_dir)!r} has no checkpoint yet; start it again "
+                                "with pyspam expand --force")
+    if (run_dir / RESULTS_FILE).is_file():
+        from .results import read_results
+
+        if read_results(run_dir / RESULTS_FILE)[0].get("complete"):
+            raise OutputExistsError(f"resume: the run in {str(run_dir)!r} is already complete")
+    scene = FreeExpansion.from_arguments(data["scene"])
+    return expand(scene, run_dir, **opts, verbose=verbose, resume=True,
+                  command_line=data.get("command_line", "") + (f" (resumed: {command_line})"
+                                                              if command_line else ""))
 
 
 def analyze(dump, out, *, h: float = 6.0, dt: float = 0.05, grid: float | None = 1.0,

@@ -174,6 +174,15 @@ class FreeExpansion:
         v *= math.sqrt(k_target / (0.5 * self.m * np.sum(v * v)))
         return InitialState(x=x, v=v, box_lo=self.box_lo, box_hi=self.box_hi)
 
+    def arguments(self) -> dict:
+        """The constructor arguments (enough to rebuild the scene: :meth:`from_arguments`)."""
+        return {k: getattr(self, k) for k in ("side", "h", "dt", "t_end", "frames", "seed",
+                                              "grid", "energy")}
+
+    @classmethod
+    def from_arguments(cls, args: dict) -> "FreeExpansion":
+        return cls(**args)
+
     def parameters(self) -> dict:
         """Every parameter and derived number, for the results file's attributes."""
         return {"scene": "free_expansion", "side": self.side, "N": self.n, "h": self.h,

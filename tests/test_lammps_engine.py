@@ -62,7 +62,8 @@ def test_dump_and_input_files(tmp_path):
     vx = float(text[9].split()[4])
     assert vx == st.v[0, 0]  # full precision: the dump round-trips float64 exactly
     commands = (tmp_path / INPUT_FILE).read_text()
-    assert "pair_style      table linear 20000" in commands and "run 7 pre no post no" in commands
+    assert "pair_style      table linear 20000" in commands and "\nrun 7\n" in commands
+    assert "write_restart checkpoint-a.restart" in commands  # a checkpoint at every frame
     assert (tmp_path / LOG_FILE).exists()
     np.testing.assert_array_equal(md.step, [0, 7, 14, 21])
 
@@ -112,7 +113,8 @@ def test_energy_guard_stops_unstable_run(tmp_path):
 
 
 def test_template_takes_only_numbers_and_words():
-    good = {"skin": 1.0, "dt": 0.05, "dump_every": 5, "dump_file": "t.dump"}
+    good = {"skin": 1.0, "dt": 0.05, "dump_every": 5, "dump_file": "t.dump", "append": "no",
+            "dump_delay": 0}
     lines = fill_template("free_expansion", good)
     assert "timestep        0.050000000000000003" in lines
     for key, bad in [("dump_file", "t.dump\nshell rm -rf /"), ("dump_file", "a b"),

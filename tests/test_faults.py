@@ -1,0 +1,131 @@
+"""Long runs survive faults: real signals to a running ``pyspam expand``, resume, determinism,
+atomic outputs, aborts that keep the frames so far."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from pyspam.results import read_results
+
+RUN = ["--side", 40, "--t-end", 2.0, "--frames", 41, "--quiet"]
+
+
+def start(out, *extra):
+    return subprocess.Popen([sys.executable, "-m", "pyspam.cli", "expand", *map(str, RUN),
+                             *map(str, extra), "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for_frames(out, engine, k, proc, timeout=120):
+    """Wait until the run has checkpointed frame k (then it is mid-run, past that frame)."""
+    path = out / ("checkpoint.json" if engine == "lammps" else "checkpoint.npz")
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        assert proc.poll() is None, proc.communicate()
+        if path.exists():
+            if engine == "lammps":
+                try:
+                    if json.loads(path.read_text())["frame"] >= k:
+                        return
+                except (ValueError, KeyError):
+                    pass
+            else:
+                with np.load(path) as z:
+                    if len(z["frames"]) > k:
+                        return
+        time.sleep(0.05)
+    raise AssertionError("the run did not get far enough")
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = {}
+    for engine in ("lammps", "numpy"):
+        d = tmp_path_factory.mktemp(f"whole-{engine}") / "run"
+        p = run_cli("expand", *RUN, "--engine", engine, "--out", d)
+        assert p.returncode == 0, p.stderr
+        out[engine] = d
+    return out
+
+
+@pytest.mark.parametrize("engine, sig", [("lammps", signal.SIGINT), ("numpy", signal.SIGTERM),
+                                         ("lammps", signal.SIGTERM)])
+def test_interrupt_keeps_work_and_resume_is_identical(tmp_path, uninterrupted, engine, sig):
+    out = tmp_path / "run"
+    proc = start(out, "--engine", engine)
+    wait_for_frames(out, engine, 3, proc)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + sig, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err
+    assert f"interrupted by {signal.Signals(sig).name}" in lines[0]
+    assert f"resume with: pyspam expand --resume {out}" in lines[0]
+    # the partial results: valid, marked incomplete, every frame dumped so far analysed
+    attrs, series = read_results(out / "results.h5")
+    assert attrs["complete"] == 0 and signal.Signals(sig).name in attrs["incomplete_reason"]
+    n = attrs["frames_analysed"]
+    assert n >= 4 and len(series["S_lag"]) == n and attrs["last_step"] >= series["step"][-1]
+    text = (out / "trajectory.lammpstrj").read_text()
+    assert text.count("ITEM: TIMESTEP") == n and len(text.splitlines()) == n * (1600 + 9)
+    assert not list(out.glob(".*tmp*")) and not (out / "trajectory.lammpstrj.part").exists()
+    # resume: the same results as the uninterrupted run, bit for bit
+    p = run_cli("expand", "--resume", out, "--quiet")
+    assert p.returncode == 0, p.stderr
+    attrs, series = read_results(out / "results.h5")
+    whole_attrs, whole = read_results(uninterrupted[engine] / "results.h5")
+    assert attrs["complete"] == 1 and attrs["resumed"] == 1
+    for key in whole:
+        np.testing.assert_array_equal(series[key], whole[key], err_msg=key)
+    assert (out / "trajectory.lammpstrj").read_bytes() == \
+        (uninterrupted[engine] / "trajectory.lammpstrj").read_bytes()
+
+
+def test_same_seed_same_bits(tmp_path, uninterrupted):
+    """Determinism: the same parameters and seed give bit-identical series (serial, both engines);
+    another seed does not."""
+    for engine in ("lammps", "numpy"):
+        p = run_cli("expand", *RUN, "--engine", engine, "--out", tmp_path / engine)
+        assert p.returncode == 0, p.stderr
+        _, a = read_results(tmp_path / engine / "results.h5")
+        _, b = read_results(uninterrupted[engine] / "results.h5")
+        for key in b:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=f"{engine} {key}")
+    p = run_cli("expand", *RUN, "--seed", 2, "--out", tmp_path / "seed2")
+    _, c = read_results(tmp_path / "seed2" / "results.h5")
+    assert not np.array_equal(c["K_lab"], b["K_lab"])
+
+
+def test_results_record_how_to_rerun(uninterrupted):
+    attrs, _ = read_results(uninterrupted["lammps"] / "results.h5")
+    spec = json.loads((uninterrupted["lammps"] / "run.json").read_text())
+    assert spec["scene"]["side"] == 40 and spec["options"]["engine"] == "lammps"
+    for key in ("side", "h", "dt", "t_end_tau", "frames", "seed", "energy_per_particle",
+                "grid_spacing", "engine", "integrator", "pair", "command_line"):
+        assert key in attrs, key
+
+
+def test_unstable_run_keeps_its_frames(tmp_path):
+    out = tmp_path / "run"
+    p = run_cli("expand", "--side", 16, "--dt", 3.2, "--frames", 6, "--out", out, "--quiet")
+    assert p.returncode == 1 and "went unstable at step" in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+    attrs, series = read_results(out / "results.h5")
+    assert attrs["complete"] == 0 and "InstabilityError" in attrs["incomplete_reason"]
+    assert len(series["step"]) == attrs["frames_analysed"] >= 1
+    assert (out / "log.lammps").exists() and (out / "in.lammps").exists()
+
+
+def test_resume_refusals(tmp_path, uninterrupted):
+    p = run_cli("expand", "--resume", uninterrupted["lammps"])
+    assert p.returncode == 2 and "already complete" in p.stderr
+    p = run_cli("expand", "--resume", tmp_path)
+    assert p.returncode == 2 and "holds no pyspam run" in p.stderr
+    p = run_cli("expand", "--resume", uninterrupted["lammps"], "--side", 8)
+    assert p.returncode == 2 and "--resume must be given alone" in p.stderr
