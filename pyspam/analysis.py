@@ -31,6 +31,7 @@ import warnings
 
 import numpy as np
 from MDAnalysis.analysis.base import AnalysisBase, Results
+from MDAnalysis.analysis.results import ResultsGroup
 from scipy.spatial import cKDTree
 
 from .errors import DumpError, ParameterError, PyspamError
@@ -73,7 +74,8 @@ def particle_pairs(x, box, cutoff: float):
         ``x_i - x_j``, minimum image.
     r : ndarray, shape (M,)
     """
-    tree = cKDTree(x, boxsize=box)
+    # unbalanced tree with big leaves: 2x faster on the lattice-like states of this problem
+    tree = cKDTree(x, leafsize=64, boxsize=box, balanced_tree=False, compact_nodes=False)
     pairs = tree.query_pairs(cutoff, output_type="ndarray")
     i, j = pairs[:, 0], pairs[:, 1]
     dx = x[i] - x[j]
@@ -83,7 +85,53 @@ def particle_pairs(x, box, cutoff: float):
     return i[keep], j[keep], dx[keep], r[keep]
 
 
-def particle_fields(x, v, box, kernel: Lucy, m: float = 1.0):
+def check_tilt(box, tilt: float) -> float:
+    """``tilt`` (the xy tilt of a 2D triclinic cell) as a float: 0 for an orthorhombic box, or the
+    60-degree hexagonal cell's ``box[0] / 2`` with height ``box[0] sqrt(3)/2``; others refused."""
+    box = np.asarray(box, dtype=np.float64)
+    if abs(tilt) <= 1e-9 * box[0]:
+        return 0.0
+    if abs(tilt - box[0] / 2) > 1e-6 * box[0] or abs(box[1] - box[0] * math.sqrt(3) / 2) > 1e-6 * box[0]:
+        raise ParameterError("box", "orthorhombic or a 60-degree hexagonal cell (tilt = side/2, "
+                             "height = side sqrt(3)/2)", (tuple(box.tolist()), tilt))
+    return float(tilt)
+
+
+def hex_as_rectangle(x, box, tilt: float):
+    """The same periodic system, from a 60-degree rhombic cell to a rectangle holding it twice.
+
+    The hexagonal image lattice {n A1 + m A2}, A1 = (lx, 0), A2 = (tilt, ly), contains the
+    rectangular one {n A1 + m (2 A2 - A1)} = {(n lx, 2 m ly)}: the system is periodic in the
+    rectangle lx x 2 ly with each particle present twice (at x and at x + A2). Every pair of the
+    hexagonal cell appears twice there and every per-particle sum is the same for both copies, so
+    an orthorhombic analysis of the 2N particles, restricted to the first N, is exact.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, 2)
+        Positions relative to the cell's origin (lower-left corner).
+    box : array_like, shape (2,)
+        ``(lx, ly)`` of the cell; ``tilt`` its xy tilt (``lx / 2``).
+
+    Returns
+    -------
+    x2 : ndarray, shape (2N, 2)
+        Positions in ``[0, lx) x [0, 2 ly)``; rows ``:N`` are the originals.
+    rect : ndarray, shape (2,)
+        ``(lx, 2 ly)``.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    lx, ly = float(box[0]), float(box[1])
+    w = x[:, 1] / ly
+    u = (x[:, 0] - w * tilt) / lx
+    u, w = u - np.floor(u), w - np.floor(w)
+    prim = np.column_stack([u * lx + w * tilt, w * ly])
+    rect = np.array([lx, 2.0 * ly])
+    x2 = np.concatenate([prim, prim + (tilt, ly)])
+    return wrap(x2, rect), rect
+
+
+def particle_fields(x, v, box, kernel: Lucy, m: float = 1.0, tilt: float = 0.0):
     """Smooth-particle density, local mean velocity and mean square speed at every particle.
 
     Parameters
@@ -97,6 +145,8 @@ def particle_fields(x, v, box, kernel: Lucy, m: float = 1.0):
     kernel : Lucy
     m : float
         Particle mass.
+    tilt : float
+        xy tilt of a 60-degree hexagonal cell (:func:`hex_as_rectangle`), 0 for a rectangle.
 
     Returns
     -------
@@ -104,6 +154,15 @@ def particle_fields(x, v, box, kernel: Lucy, m: float = 1.0):
         ``rho`` (N,), ``v_mean`` (N, 2) = <v>_i, ``v2_mean`` (N,) = <v^2>_i, ``n_pairs`` (pairs with
         r < h).
     """
+    tilt = check_tilt(box, tilt)
+    if tilt:
+        n = len(x)
+        x2, rect = hex_as_rectangle(x, box, tilt)
+        v = np.asarray(v, dtype=np.float64)[:, :2]
+        f = particle_fields(x2, np.concatenate([v, v]), rect, kernel, m)
+        out = {k: f[k][:n] for k in ("rho", "v_mean", "v2_mean", "v2")}
+        out["n_pairs"] = f["n_pairs"] // 2
+        return out
     box = check_box(box, kernel.h)
     x = wrap(x, box)
     v = np.asarray(v, dtype=np.float64)[:, :2]
@@ -156,7 +215,13 @@ def grid_fields(x, v, box, kernel: Lucy, spacing: float, m: float = 1.0):
     for a in range(-reach[0] + 1, reach[0] + 1):
         kx = k0[:, 0] + a
         ddx = x[:, 0] - (kx + 0.5) * dg[0]
+        # a particle lies in [0, dg) above its grid point k0: offsets that no particle can have
+        # within h of it (the stencil's corners) are skipped
+        gap_x = max(0.0, (abs(a - 0.5) - 0.5) * dg[0])
         for b in range(-reach[1] + 1, reach[1] + 1):
+            gap_y = max(0.0, (abs(b - 0.5) - 0.5) * dg[1])
+            if gap_x * gap_x + gap_y * gap_y >= kernel.h**2:
+                continue
             ky = k0[:, 1] + b
             ddy = x[:, 1] - (ky + 0.5) * dg[1]
             r2 = ddx * ddx + ddy * ddy
@@ -186,7 +251,7 @@ def grid_entropy(fields: dict, n: int, m: float = 1.0, D: float = 1.0) -> float:
 
 
 def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, D: float = 1.0,
-                     grid_spacing: float | None = 1.0) -> dict:
+                     grid_spacing: float | None = 1.0, tilt: float = 0.0) -> dict:
     """Energies and entropies of one frame (the per-frame part of :data:`SERIES`).
 
     Parameters
@@ -199,12 +264,15 @@ def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, D: float = 1.0,
     m, D : float
     grid_spacing : float or None
         Spacing of the grid for S_grid; ``None`` leaves S_grid as NaN.
+    tilt : float
+        xy tilt of a 60-degree hexagonal cell (then ``box`` is its ``(lx, ly)``), 0 otherwise.
     """
     x = np.asarray(x, dtype=np.float64)[:, :2]
     v = np.asarray(v, dtype=np.float64)[:, :2]
     box = np.asarray(box, dtype=np.float64)[:2]
     n = len(x)
-    f = particle_fields(x, v, box, kernel, m)
+    tilt = check_tilt(box, tilt)
+    f = particle_fields(x, v, box, kernel, m, tilt)
     rho = f["rho"]
     e = D**2 * rho / (2.0 * m)
     var = f["v2_mean"] - np.einsum("ij,ij->i", f["v_mean"], f["v_mean"])
@@ -222,17 +290,27 @@ def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, D: float = 1.0,
         out["S_gibbs"] = float(np.log(box[0] * box[1] / n * K_lab / n))
     if grid_spacing is None:
         out["S_grid"] = math.nan
+    elif tilt:  # the grid of the rectangle holding the cell twice: the same entropy per particle
+        x2, rect = hex_as_rectangle(x, box, tilt)
+        g = grid_fields(x2, np.concatenate([v, v]), rect, kernel, grid_spacing, m)
+        out["S_grid"] = grid_entropy(g, 2 * n, m, D)
     else:
         out["S_grid"] = grid_entropy(grid_fields(x, v, box, kernel, grid_spacing, m), n, m, D)
     return out
 
 
+#: series computed frame by frame (the rest, t_over_tau and energy_error, follow from them)
+PER_FRAME = tuple(k for k in SERIES if k not in ("t_over_tau", "energy_error"))
+
+
 class SPAMAnalysis(AnalysisBase):
     """SPAM densities, energies and entropies of every frame of a trajectory with velocities.
 
-    Works on any MDAnalysis Universe whose trajectory has velocities and an orthorhombic periodic box
-    (z ignored: a 2D system in the xy plane). The per-frame formulas are those of
-    :func:`frame_quantities` (module docstring). ``run(verbose=True)`` shows MDAnalysis's progress bar.
+    Works on any MDAnalysis Universe whose trajectory has velocities and an orthorhombic or
+    60-degree hexagonal periodic box (z ignored: a 2D system in the xy plane). The per-frame formulas are those of
+    :func:`frame_quantities` (module docstring). ``run(verbose=True)`` shows MDAnalysis's progress
+    bar; frames are independent, so ``run(backend="multiprocessing", n_workers=2)`` (or ``"dask"``)
+    splits them over processes with results identical to the serial run.
 
     Parameters
     ----------
@@ -252,6 +330,15 @@ class SPAMAnalysis(AnalysisBase):
         One array per name in :data:`SERIES`.
     """
 
+    _analysis_algorithm_is_parallelizable = True
+
+    @classmethod
+    def get_supported_backends(cls):
+        return ("serial", "multiprocessing", "dask")
+
+    def _get_aggregator(self):
+        return ResultsGroup(lookup={k: ResultsGroup.ndarray_hstack for k in PER_FRAME})
+
     def __init__(self, atomgroup, kernel: Lucy, m: float = 1.0, D: float = 1.0,
                  grid_spacing: float | None = 1.0, tau: float | None = None, **kwargs):
         super().__init__(atomgroup.universe.trajectory, **kwargs)
@@ -260,7 +347,8 @@ class SPAMAnalysis(AnalysisBase):
         self.grid_spacing, self.tau = grid_spacing, tau
 
     def _prepare(self):
-        self._rows = {k: np.full(self.n_frames, np.nan) for k in SERIES}
+        for k in PER_FRAME:
+            self.results[k] = np.full(self.n_frames, np.nan)
 
     def _single_frame(self):
         ts = self._ts
@@ -268,23 +356,24 @@ class SPAMAnalysis(AnalysisBase):
             raise DumpError(f"dump: frame {ts.frame} has no velocities (the analysis needs vx, vy)")
         x, v = self._ag.positions, self._ag.velocities
         if not (np.all(np.isfinite(x[:, :2])) and np.all(np.isfinite(v[:, :2]))):
-            raise DumpError(f"dump: frame {ts.frame} (step {ts.data.get('step', '?')}) has non-finite "
-                            "positions or velocities")
-        q = frame_quantities(x, v, ts.dimensions[:2], self.kernel, self.m, self.D,
-                             self.grid_spacing)
+            raise DumpError(f"dump: frame {ts.frame} (step {ts.data.get('step', '?')}) has "
+                            "non-finite positions or velocities")
+        a, b, _, _, _, gamma = (float(d) for d in ts.dimensions)
+        g = math.radians(gamma)
+        box = (a, b) if gamma == 90.0 else (a, b * math.sin(g))
+        tilt = 0.0 if gamma == 90.0 else b * math.cos(g)
+        q = frame_quantities(x, v, box, self.kernel, self.m, self.D, self.grid_spacing, tilt)
         row = self._frame_index
         for k, val in q.items():
-            self._rows[k][row] = val
-        self._rows["step"][row] = ts.data.get("step", ts.frame)
-        self._rows["time"][row] = ts.time
+            self.results[k][row] = val
+        self.results["step"][row] = ts.data.get("step", ts.frame)
+        self.results["time"][row] = ts.time
 
     def _conclude(self):
-        rows = self._rows
-        rows["t_over_tau"] = rows["time"] / self.tau if self.tau else np.full(self.n_frames, np.nan)
-        rows["energy_error"] = (rows["E_total"] - rows["E_total"][0]) / rows["E_total"][0]
-        rows["step"] = rows["step"].astype(np.int64)
-        for k in SERIES:
-            self.results[k] = rows[k]
+        r = self.results
+        r["step"] = r["step"].astype(np.int64)
+        r["t_over_tau"] = r["time"] / self.tau if self.tau else np.full(len(r["time"]), np.nan)
+        r["energy_error"] = (r["E_total"] - r["E_total"][0]) / r["E_total"][0]
 
 
 def open_dump(path, dt: float = 1.0):
@@ -338,13 +427,33 @@ def open_dump(path, dt: float = 1.0):
     return u
 
 
+BACKENDS = ("serial", "multiprocessing", "dask")
+
+
 def analyze_universe(universe, kernel: Lucy, m: float = 1.0, D: float = 1.0,
                      grid_spacing: float | None = 1.0, tau: float | None = None,
-                     verbose: bool = False) -> Results:
-    """Run :class:`SPAMAnalysis` over a whole Universe and return its ``results``."""
+                     verbose: bool = False, backend: str = "serial",
+                     n_workers: int = 1) -> Results:
+    """Run :class:`SPAMAnalysis` over a whole Universe and return its ``results``.
+
+    ``backend`` is one of MDAnalysis's: ``"serial"`` (with a progress bar if ``verbose``),
+    ``"multiprocessing"`` or ``"dask"`` (``n_workers`` processes; no progress bar).
+    """
+    if backend not in BACKENDS:
+        raise ParameterError("backend", f"one of {', '.join(BACKENDS)}", backend)
+    if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
+        raise ParameterError("workers", "an integer >= 1", n_workers)
+    if backend == "dask":
+        try:
+            import dask  # noqa: F401
+        except ImportError:
+            raise ParameterError("backend", "installed to be used (pip install dask)", backend)
     ana = SPAMAnalysis(universe.atoms, kernel, m, D, grid_spacing, tau)
     try:
-        ana.run(verbose=verbose)
+        if backend == "serial":
+            ana.run(verbose=verbose)
+        else:
+            ana.run(backend=backend, n_workers=n_workers)
     except PyspamError:
         raise
     except (ValueError, IndexError, EOFError) as exc:

@@ -63,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="velocity Verlet (default; the only one LAMMPS offers here) or rk4 (numpy)")
     e.add_argument("--pair", default="table", metavar="table|lepton",
                    help="how LAMMPS evaluates the Lucy potential: table (default) or lepton (exact)")
+    e.add_argument("--cell", default="square", metavar="square|hex",
+                   help="periodic cell: square (default) or hex, a 60-degree rhombus whose images "
+                   "form a hexagonal lattice (paper Sec. IV)")
     e.add_argument("--energy", type=_number, default=0.5,
                    help="total energy per particle, self terms included (default 0.5 = rho0 D^2/2; "
                    "larger makes a hot gas)")
@@ -87,6 +90,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="time unit of t_over_tau (default: box side / c0, that is 2L/c0)")
     a.add_argument("--grid", type=_grid, default=1.0, metavar="SPACING|off",
                    help="grid spacing for S_grid, or off (default 1)")
+    a.add_argument("--backend", default="serial", metavar="serial|multiprocessing|dask",
+                   help="MDAnalysis backend for the frames (default serial, with a progress bar)")
+    a.add_argument("--workers", type=_integer, default=1,
+                   help="processes for a parallel backend (default 1)")
     a.add_argument("--out", required=True, metavar="FILE.h5", help="results file to write")
     a.add_argument("--force", action="store_true", help="overwrite an existing results file")
     a.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -114,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _flag(name: str) -> str:
     return "--" + name.replace("_", "-") if name in {
-        "side", "h", "dt", "t-end", "frames", "seed", "grid", "tau", "engine", "integrator", "pair", "energy", "reversal"} else name
+        "side", "h", "dt", "t-end", "frames", "seed", "grid", "tau", "engine", "integrator", "pair", "energy", "reversal", "backend", "workers", "cell"} else name
 
 
 def _run(args, command_line: str, argv) -> int:
@@ -157,7 +164,7 @@ def _run(args, command_line: str, argv) -> int:
     elif args.command == "expand":
         scene = FreeExpansion(side=args.side, h=args.h, dt=args.dt, t_end=args.t_end,
                               frames=args.frames, seed=args.seed, grid=args.grid,
-                              energy=args.energy)
+                              energy=args.energy, cell=args.cell)
         report = expand(scene, args.out, engine=args.engine, integrator=args.integrator,
                         pair=args.pair, reversal=args.reversal,
                         force=args.force, verbose=not args.quiet, command_line=command_line)
@@ -169,7 +176,8 @@ def _run(args, command_line: str, argv) -> int:
         tau = None if args.tau is None else check_positive("tau", args.tau)
         grid = None if args.grid is None else check_positive("grid", args.grid)
         report = analyze(args.dump, args.out, h=h, dt=dt, grid=grid, tau=tau, force=args.force,
-                         verbose=not args.quiet, command_line=command_line)
+                         verbose=not args.quiet, command_line=command_line,
+                         backend=args.backend, workers=args.workers)
         print(f"results: {report.results_file}  (N = {report.attrs['N']})")
     print(summary_table(report.series))
     print(error_report(report.attrs))

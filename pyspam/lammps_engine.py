@@ -202,7 +202,7 @@ class LammpsSession:
         return data[np.argsort(ids)]
 
 
-def write_data_file(path, x, v, box_lo, box_hi) -> None:
+def write_data_file(path, x, v, box_lo, box_hi, tilt: float = 0.0) -> None:
     """Write a LAMMPS ``atomic`` data file with positions and velocities at full precision.
 
     Parameters
@@ -210,7 +210,9 @@ def write_data_file(path, x, v, box_lo, box_hi) -> None:
     x, v : ndarray, shape (N, 2)
         Positions (inside the box) and velocities; atom ids are ``1..N`` in row order.
     box_lo, box_hi : array_like, shape (2,)
-        Box bounds in x and y.
+        Box bounds in x and y (of the untilted box, LAMMPS's convention).
+    tilt : float
+        xy tilt of a triclinic cell (0: orthorhombic).
     """
     n = len(x)
     ids = np.arange(1, n + 1)
@@ -218,7 +220,10 @@ def write_data_file(path, x, v, box_lo, box_hi) -> None:
         fh.write(f"pyspam initial state\n\n{n} atoms\n1 atom types\n\n")
         for lo, hi, ax in zip(box_lo, box_hi, "xy"):
             fh.write(f"{float(lo):.17g} {float(hi):.17g} {ax}lo {ax}hi\n")
-        fh.write("-0.5 0.5 zlo zhi\n\nAtoms # atomic\n\n")
+        fh.write("-0.5 0.5 zlo zhi\n")
+        if tilt:
+            fh.write(f"{float(tilt):.17g} 0 0 xy xz yz\n")
+        fh.write("\nAtoms # atomic\n\n")
         np.savetxt(fh, np.column_stack([ids, np.ones(n), x, np.zeros(n)]),
                    fmt=["%d", "%d", "%.17g", "%.17g", "%.17g"])
         fh.write("\nVelocities\n\n")
@@ -254,17 +259,20 @@ class MDResult:
         return (self.E_total - self.E_total[0]) / self.E_total[0]
 
 
-def check_close_pairs(x, box_lo, box_hi, pair: TableSpec | LeptonSpec) -> None:
+def check_close_pairs(x, box_lo, box_hi, pair: TableSpec | LeptonSpec, tilt: float = 0.0) -> None:
     """Refuse, before LAMMPS starts, a state LAMMPS cannot evaluate: a pair closer than the table's
     first point (LAMMPS would abort), or exactly coincident particles for Lepton (NaN force)."""
     from scipy.spatial import cKDTree
 
+    from .analysis import hex_as_rectangle, wrap
     from .errors import PyspamError
 
     r_min = getattr(pair, "r_inner", 0.0)
     box = np.asarray(box_hi, float) - np.asarray(box_lo, float)
-    xw = np.mod(np.asarray(x, float) - box_lo, box)
-    xw[xw >= box] = 0.0
+    xw = np.asarray(x, float) - box_lo
+    if tilt:
+        xw, box = hex_as_rectangle(xw, box, tilt)  # pairs appear twice there: only counts change
+    xw = wrap(xw, box)
     close = cKDTree(xw, boxsize=box).query_pairs(max(r_min, 1e-12), output_type="ndarray")
     if len(close):
         i, j = close[0]
@@ -275,13 +283,14 @@ def check_close_pairs(x, box_lo, box_hi, pair: TableSpec | LeptonSpec) -> None:
             "is exact for coincident particles")
 
 
-def setup_commands(run_dir, x, v, box_lo, box_hi, pair: TableSpec | LeptonSpec) -> list[str]:
+def setup_commands(run_dir, x, v, box_lo, box_hi, pair: TableSpec | LeptonSpec,
+                   tilt: float = 0.0) -> list[str]:
     """Write the data file (and the pair table) into ``run_dir``; return the commands that define
     the system and its pair potential (``system.in`` then the pair's template). A state with
     pairs LAMMPS cannot evaluate is refused first (:func:`check_close_pairs`)."""
-    check_close_pairs(x, box_lo, box_hi, pair)
+    check_close_pairs(x, box_lo, box_hi, pair, tilt)
     Path(run_dir).mkdir(parents=True, exist_ok=True)
-    write_data_file(Path(run_dir) / DATA_FILE, x, v, box_lo, box_hi)
+    write_data_file(Path(run_dir) / DATA_FILE, x, v, box_lo, box_hi, tilt)
     pair.prepare(run_dir)
     return (fill_template("system", {"data_file": DATA_FILE, "m": pair.m})
             + fill_template(pair.template, pair.template_values()))
@@ -334,7 +343,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
                        dump_every: int, frames: int, skin: float = 1.0, progress=None,
                        energy_threshold: float | None = None, rho_max: float = 1.0,
                        v_max: float | None = None, resume: bool = False,
-                       stop=None) -> MDResult:
+                       stop=None, tilt: float = 0.0) -> MDResult:
     """Run the Lucy MD with velocity Verlet and dump ``frames`` frames, ``dump_every`` steps apart.
 
     Each frame interval is one LAMMPS ``run`` (with its set-up), followed by a checkpoint (a
@@ -372,6 +381,8 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
         (``v_max`` defaults to the initial fastest speed, at least sqrt(2) c0).
     resume : bool
         Continue from ``run_dir``'s last checkpoint (``x`` and ``v`` then only give N).
+    tilt : float
+        xy tilt of a triclinic (hexagonal) cell; 0 for the orthorhombic box.
     stop : pyspam.interrupt.StopRequest, optional
         If a signal arrives, LAMMPS is told to stop (its soft timeout) and
         :class:`~pyspam.errors.Interrupted` is raised at the end of that chunk; the dump keeps
@@ -407,7 +418,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
         first, ckpt = 0, None
         rec = {k: [] for k in ("step", "pe", "ke", "press")}
         wall_md = 0.0
-        lines = setup_commands(run_dir, x, v, box_lo, box_hi, table)
+        lines = setup_commands(run_dir, x, v, box_lo, box_hi, table, tilt)
     lines += fill_template("free_expansion", {"skin": skin, "dt": dt, "dump_every": dump_every,
                                               "dump_file": DUMP_PART,
                                               "append": "yes" if resume else "no",

@@ -130,7 +130,8 @@ def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress, 
         extra = {"table_style": table.style, "table_n": table.n, "table_r_inner": table.r_inner}
     md = run_free_expansion(run_dir, state.x, state.v, state.box_lo, state.box_hi, table=table,
                             dt=scene.dt, dump_every=scene.dump_every, frames=scene.frames,
-                            skin=NEIGHBOUR_SKIN, progress=progress, resume=resume, stop=stop)
+                            skin=NEIGHBOUR_SKIN, progress=progress, resume=resume, stop=stop,
+                            tilt=state.tilt)
     info = {"engine": "lammps", "integrator": "verlet", "pair_style": table.pair_style,
             "method": f"lammps-verlet-{table.name}", **extra, **md.table_error}
     return EngineRun(md.step, md.E_total, md.x_final, md.v_final, md.wall_md, md.wall_setup, info)
@@ -248,6 +249,9 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     from .interrupt import StopRequest
 
     check_engine(engine, integrator, pair)
+    if engine != "lammps" and scene.cell != "square":
+        raise ParameterError("cell", "square with --engine numpy (its neighbour search and dump "
+                             "are orthorhombic; the hexagonal cell runs in LAMMPS)", scene.cell)
     reversal = check_int("reversal", reversal, 0)
     t0 = time.perf_counter()
     if not resume:
@@ -353,7 +357,7 @@ def resume(run_dir, *, verbose: bool = False, command_line: str = "") -> RunRepo
 
 def analyze(dump, out, *, h: float = 6.0, dt: float = 0.05, grid: float | None = 1.0,
             tau: float | None = None, force: bool = False, verbose: bool = False,
-            command_line: str = "") -> RunReport:
+            command_line: str = "", backend: str = "serial", workers: int = 1) -> RunReport:
     """Analyse any LAMMPS text dump with id, x, y, z, vx, vy, vz; write ``out`` (an HDF5 file).
 
     ``tau`` defaults to the box side over c0 (2L/c0 for a free-expansion box of side 2L).
@@ -366,9 +370,9 @@ def analyze(dump, out, *, h: float = 6.0, dt: float = 0.05, grid: float | None =
     universe = open_dump(dump, dt=dt)
     if tau is None:
         tau = float(universe.trajectory.ts.dimensions[0])  # box side / c0, c0 = 1
-    res = analyze_universe(universe, kernel, 1.0, 1.0, grid, tau, verbose)
+    res = analyze_universe(universe, kernel, 1.0, 1.0, grid, tau, verbose, backend, workers)
     series = {k: res[k] for k in SERIES}
-    attrs = {"scene": "analysis of a dump", "dump": str(Path(dump).resolve()), "N": universe.atoms.n_atoms,
+    attrs = {"scene": "analysis of a dump", "analysis_backend": backend, "analysis_workers": workers, "dump": str(Path(dump).resolve()), "N": universe.atoms.n_atoms,
              "h": kernel.h, "dt": dt, "tau": tau, "grid_spacing": "off" if grid is None else grid,
              "m": 1.0, "D": 1.0, "energy_error_max": float(np.max(np.abs(series["energy_error"]))),
              "wall_analysis": time.perf_counter() - t0, "command_line": command_line, **versions()}

@@ -18,6 +18,7 @@ from .errors import ParameterError
 from .kernels import Lucy, check_positive
 
 MAX_SIDE = 1024
+CELLS = ("square", "hex")
 
 
 def check_int(name: str, value, lo: int, hi: int | None = None) -> int:
@@ -41,9 +42,11 @@ class InitialState:
     v: np.ndarray
     box_lo: np.ndarray
     box_hi: np.ndarray
+    tilt: float = 0.0
 
     @property
     def box(self) -> np.ndarray:
+        """``(lx, ly)``: the sides of a rectangle, or the base and height of a tilted cell."""
         return self.box_hi - self.box_lo
 
 
@@ -76,6 +79,11 @@ class FreeExpansion:
     energy : float
         Total energy per particle, E/N (> 0), in m D^2 rho0; default rho0 D^2/2, the paper's.
         Larger values make a hot gas (interpenetrating collisions).
+    cell : {"square", "hex"}
+        The periodic cell. ``"hex"`` (paper Sec. IV: "hexagonal periodic boundaries"): a 60-degree
+        rhombic cell, whose images form a hexagonal lattice, of side s = 2 L a with the gas on a
+        triangular lattice of spacing a = sqrt(2/sqrt(3)) (density rho0) filling the central
+        rhombus of side L a: N = L^2, the same fourfold expansion.
     """
 
     side: int = 64
@@ -86,6 +94,7 @@ class FreeExpansion:
     seed: int = 1
     grid: float | None = 1.0
     energy: float = 0.5
+    cell: str = "square"
     m: float = 1.0
     D: float = 1.0
     rho0: float = 1.0
@@ -93,18 +102,22 @@ class FreeExpansion:
     def __post_init__(self):
         set_ = lambda k, val: object.__setattr__(self, k, val)  # noqa: E731 (frozen dataclass)
         set_("side", check_int("side", self.side, 1, MAX_SIDE))
+        if self.cell not in CELLS:
+            raise ParameterError("cell", f"one of {', '.join(CELLS)}", self.cell)
         for name in ("h", "dt", "t_end", "energy"):
             set_(name, check_positive(name.replace("_", "-"), getattr(self, name)))
         set_("frames", check_int("frames", self.frames, 2))
         set_("seed", check_int("seed", self.seed, 0))
-        if self.side <= self.h:
+        if self.cell_side <= 2 * self.h:
+            least = math.floor(self.h / self.spacing) + 1
             raise ParameterError(
-                "side", f"larger than h = {self.h:g} (the 2L x 2L periodic box must be wider than "
-                f"2h, or particles meet their own images)", self.side)
+                "side", f"larger than h = {self.h:g}" + ("" if self.cell == "square" else
+                f" / {self.spacing:.4f} (at least {least})") + " (the periodic cell must be wider "
+                "than 2h, or particles meet their own images)", self.side)
         if self.grid is not None:
             g = check_positive("grid", self.grid)
-            if g > 2 * self.side:
-                raise ParameterError("grid", f"a spacing in (0, {2 * self.side}] (the box side) "
+            if g > self.cell_side:
+                raise ParameterError("grid", f"a spacing in (0, {self.cell_side:g}] (the cell side) "
                                      "or off", self.grid)
             set_("grid", g)
         if self.m != 1.0 or self.D != 1.0 or self.rho0 != 1.0:
@@ -127,9 +140,24 @@ class FreeExpansion:
         return self.D * math.sqrt(self.rho0 / self.m)
 
     @property
+    def spacing(self) -> float:
+        """Initial lattice spacing: 1 (square), sqrt(2/sqrt(3)) (triangular), density rho0."""
+        return 1.0 if self.cell == "square" else math.sqrt(2.0 / math.sqrt(3.0))
+
+    @property
+    def cell_side(self) -> float:
+        """Side of the periodic cell: 2L (square), 2 L a (hexagonal)."""
+        return 2.0 * self.side * self.spacing
+
+    @property
+    def tilt(self) -> float:
+        """xy tilt of the cell: 0 (square), half its side (hexagonal)."""
+        return 0.0 if self.cell == "square" else self.cell_side / 2.0
+
+    @property
     def tau(self) -> float:
-        """Sound-traversal time 2L/c0."""
-        return 2.0 * self.side / self.c0
+        """Sound-traversal time: the cell side over c0 (2L/c0 for the square cell)."""
+        return self.cell_side / self.c0
 
     @property
     def total_steps_requested(self) -> int:
@@ -145,24 +173,36 @@ class FreeExpansion:
         return self.dump_every * (self.frames - 1)
 
     @property
+    def box_extent(self) -> np.ndarray:
+        """``(lx, ly)``: the square's sides, or the hexagonal cell's base and height."""
+        s = self.cell_side
+        return np.array([s, s]) if self.cell == "square" else np.array([s, s * math.sqrt(3) / 2])
+
+    @property
     def box_lo(self) -> np.ndarray:
-        return np.full(2, -float(self.side))
+        """Lower corner (LAMMPS's origin), placing the cell's centre at 0."""
+        lx, ly = self.box_extent
+        return np.array([-(lx + self.tilt) / 2.0, -ly / 2.0])
 
     @property
     def box_hi(self) -> np.ndarray:
-        return np.full(2, float(self.side))
+        return self.box_lo + self.box_extent
 
     def lattice(self) -> np.ndarray:
-        """Square-lattice positions (N, 2), spacing 1, centred on the origin."""
+        """Initial positions (N, 2), centred on the origin: a square lattice of spacing 1, or a
+        triangular one of spacing a in a rhombus (lattice vectors a (1, 0), a (1/2, sqrt(3)/2))."""
         g = np.arange(self.side) - (self.side - 1) / 2.0
         gx, gy = np.meshgrid(g, g, indexing="ij")
-        return np.column_stack([gx.ravel(), gy.ravel()])
+        if self.cell == "square":
+            return np.column_stack([gx.ravel(), gy.ravel()])
+        a = self.spacing
+        return np.column_stack([a * (gx.ravel() + gy.ravel() / 2), a * math.sqrt(3) / 2 * gy.ravel()])
 
     def initial_state(self) -> InitialState:
         """Lattice positions and random velocities with total SPAM energy exactly N * energy."""
         x = self.lattice()
-        rho = particle_fields(x - self.box_lo, np.zeros_like(x), self.box_hi - self.box_lo,
-                              self.kernel, self.m)["rho"]
+        rho = particle_fields(x - self.box_lo, np.zeros_like(x), self.box_extent, self.kernel,
+                              self.m, self.tilt)["rho"]
         e_internal = 0.5 * self.D**2 * float(np.sum(rho))
         k_target = self.n * self.energy - e_internal
         if k_target <= 0.0:
@@ -172,12 +212,12 @@ class FreeExpansion:
         v = rng.standard_normal((self.n, 2))
         v -= v.mean(axis=0)
         v *= math.sqrt(k_target / (0.5 * self.m * np.sum(v * v)))
-        return InitialState(x=x, v=v, box_lo=self.box_lo, box_hi=self.box_hi)
+        return InitialState(x=x, v=v, box_lo=self.box_lo, box_hi=self.box_hi, tilt=self.tilt)
 
     def arguments(self) -> dict:
         """The constructor arguments (enough to rebuild the scene: :meth:`from_arguments`)."""
         return {k: getattr(self, k) for k in ("side", "h", "dt", "t_end", "frames", "seed",
-                                              "grid", "energy")}
+                                              "grid", "energy", "cell")}
 
     @classmethod
     def from_arguments(cls, args: dict) -> "FreeExpansion":
@@ -185,7 +225,8 @@ class FreeExpansion:
 
     def parameters(self) -> dict:
         """Every parameter and derived number, for the results file's attributes."""
-        return {"scene": "free_expansion", "side": self.side, "N": self.n, "h": self.h,
+        return {"scene": "free_expansion", "cell": self.cell, "box_tilt": self.tilt,
+                "cell_side": self.cell_side, "side": self.side, "N": self.n, "h": self.h,
                 "dt": self.dt, "t_end_tau": self.t_end, "t_end": self.steps * self.dt,
                 "frames": self.frames, "seed": self.seed, "energy_per_particle": self.energy,
                 "grid_spacing": "off" if self.grid is None else self.grid,

@@ -191,3 +191,74 @@ def test_written_dump_matches_lammps_format(short_run, tmp_path):
     exact = frame_quantities(st.x - st.box_lo, st.v, st.box, scene.kernel)
     assert res["S_lag"][0] == pytest.approx(exact["S_lag"], abs=2e-6)
     assert res["E_total"][0] == pytest.approx(scene.n / 2, rel=2e-6)
+
+
+def test_parallel_backend_identical_to_serial(short_run):
+    """MDAnalysis's multiprocessing backend splits the frames over processes: identical results."""
+    scene, _, _, dump = short_run
+    a = analyze_universe(open_dump(dump, dt=0.05), scene.kernel, tau=scene.tau)
+    b = analyze_universe(open_dump(dump, dt=0.05), scene.kernel, tau=scene.tau,
+                         backend="multiprocessing", n_workers=2)
+    for key in SERIES:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_bad_backend():
+    with pytest.raises(ParameterError, match="backend must be one of serial"):
+        analyze_universe(None, Lucy(6.0), backend="threads")
+    with pytest.raises(ParameterError, match="workers must be an integer >= 1"):
+        analyze_universe(None, Lucy(6.0), backend="multiprocessing", n_workers=0)
+
+
+def triangular_cell(L):
+    a = math.sqrt(2 / math.sqrt(3))
+    i, j = (g.ravel() for g in np.meshgrid(np.arange(L), np.arange(L), indexing="ij"))
+    x = np.column_stack([(i + 0.5) * a + (j + 0.5) * a / 2, (j + 0.5) * a * math.sqrt(3) / 2])
+    s = L * a
+    return x, (s, s * math.sqrt(3) / 2), s / 2
+
+
+def test_hexagonal_cell_matches_brute_force_images():
+    """The 60-degree cell analysed as a rectangle holding it twice: densities equal a direct sum
+    over periodic images of the hexagonal lattice, to round-off."""
+    rng = np.random.default_rng(8)
+    x, box, tilt = triangular_cell(14)
+    x = x + rng.normal(0, 0.3, x.shape)
+    k = Lucy(6.0)
+    f = particle_fields(x, np.zeros_like(x), box, k, tilt=tilt)
+    A1, A2 = np.array([box[0], 0.0]), np.array([tilt, box[1]])
+    rho, pairs = np.zeros(len(x)), 0
+    for n in range(-2, 3):
+        for m in range(-2, 3):
+            d = x[:, None, :] - (x[None, :, :] + n * A1 + m * A2)
+            r = np.sqrt((d**2).sum(-1))
+            rho += k.w(r).sum(1)
+            pairs += np.count_nonzero((r < 6.0) & (r > 0))
+    np.testing.assert_allclose(f["rho"], rho, rtol=1e-13)
+    assert f["n_pairs"] == pairs // 2
+
+
+def test_hexagonal_uniform_state():
+    x, box, tilt = triangular_cell(16)
+    q = frame_quantities(x, np.zeros_like(x), box, Lucy(6.0), grid_spacing=0.5, tilt=tilt)
+    assert q["S_lag"] == pytest.approx(LN_HALF, abs=1e-15)
+    assert q["S_grid"] == pytest.approx(LN_HALF, abs=1e-6)  # grid quadrature of the mass
+    with pytest.raises(ParameterError, match="60-degree hexagonal"):
+        frame_quantities(x, np.zeros_like(x), box, Lucy(6.0), tilt=tilt / 2)
+
+
+def test_hexagonal_run_dump_equals_float64(tmp_path):
+    """--cell hex through LAMMPS (a triclinic box) and MDAnalysis (which shifts the box to the
+    origin): the dump's analysis equals that of LAMMPS's own float64 arrays."""
+    scene = FreeExpansion(side=14, cell="hex")
+    st = scene.initial_state()
+    md = run_free_expansion(tmp_path, st.x, st.v, st.box_lo, st.box_hi,
+                            table=TableSpec(scene.kernel), dt=0.05, dump_every=100, frames=3,
+                            tilt=st.tilt)
+    assert md.E_total[0] == pytest.approx(scene.n * scene.energy, rel=1e-6)
+    assert np.max(np.abs(md.energy_error)) < 1e-5
+    res = analyze_universe(open_dump(tmp_path / DUMP_FILE, dt=0.05), scene.kernel, tau=scene.tau)
+    exact = frame_quantities(md.x_final - st.box_lo, md.v_final, st.box, scene.kernel,
+                             tilt=st.tilt)
+    for key in ("S_lab", "S_lag", "S_grid"):
+        assert res[key][-1] == pytest.approx(exact[key], abs=2e-6), key

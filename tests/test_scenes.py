@@ -81,3 +81,20 @@ def test_validation(kw, message):
     with pytest.raises(ParameterError) as err:
         FreeExpansion(**kw)
     assert str(err.value).startswith(message)
+
+
+def test_hexagonal_cell_geometry():
+    """--cell hex: a 60-degree cell four times the gas's area, density rho0, energy N/2."""
+    scene = FreeExpansion(side=12, cell="hex")
+    st = scene.initial_state()
+    lx, ly = st.box
+    assert st.tilt == pytest.approx(lx / 2) and ly == pytest.approx(lx * math.sqrt(3) / 2)
+    assert lx * ly == pytest.approx(4 * scene.n)  # fourfold expansion at rho0 = 1
+    rho = particle_fields(st.x - st.box_lo, st.v, st.box, scene.kernel, tilt=st.tilt)["rho"]
+    assert 0.5 * rho.sum() + 0.5 * np.sum(st.v**2) == pytest.approx(scene.n / 2, rel=1e-13)
+    assert scene.tau == pytest.approx(lx)
+    with pytest.raises(ParameterError, match="cell must be one of square, hex"):
+        FreeExpansion(cell="round")
+    with pytest.raises(ParameterError, match=r"side must be larger than h = 6 / 1.0746 \(at least 6\)"):
+        FreeExpansion(side=5, cell="hex")
+    FreeExpansion(side=6, cell="hex")  # 2 L a = 12.9 > 2h
