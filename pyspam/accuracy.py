@@ -560,9 +560,9 @@ def _write_machine(path: Path, info: dict, config: AccuracyConfig, ref: Referenc
 def plot_work_precision(rows, path, title: str = "", position_time: float | None = None) -> Path:
     """Three panels (entropy, position, energy error) of log error against log wall time, one line
     per method over its ok rows (ordered by dt; failed rows are not drawn)."""
-    import matplotlib.pyplot as plt
+    from .plots import save_figure  # selects the Agg backend first
 
-    from . import plots  # noqa: F401  (selects the Agg backend)
+    import matplotlib.pyplot as plt
 
     path = Path(path)
     keys = (("entropy_error", r"max $|S_{\rm Lag} - S_{\rm Lag}^{\rm ref}|$"),
@@ -592,11 +592,7 @@ def plot_work_precision(rows, path, title: str = "", position_time: float | None
     axes[0].set_title("labels: dt of " + DEFAULT_METHOD, fontsize=7)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    return save_figure(fig, path)
 
 
 def format_rows(rows) -> str:

@@ -28,6 +28,12 @@ def plot_entropy(series: dict, path, title: str = "") -> Path:
     ax.set_title(title)
     ax.legend(frameon=False)
     fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def save_figure(fig, path) -> Path:
+    """Save ``fig`` as a PNG under a temporary name, rename it to ``path`` and close it."""
+    path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.png")
     fig.savefig(tmp)
     plt.close(fig)

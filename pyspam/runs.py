@@ -9,7 +9,6 @@ import json
 import os
 import platform
 import shlex
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path

@@ -20,7 +20,6 @@ from functools import lru_cache
 
 import numpy as np
 
-from .kernels import Lucy
 
 #: relative total-energy error past which a run counts as blown up (the default free expansion
 #: conserves energy to ~1e-6; 1e-2 is far outside anything a usable run shows)
@@ -30,7 +29,6 @@ ENERGY_THRESHOLD = 1e-2
 @lru_cache(maxsize=64)
 def phonon_omega_max(h: float, rho: float = 1.0, m: float = 1.0, D: float = 1.0, nk: int = 41) -> float:
     """Top of the phonon band of the square lattice at density ``rho`` with phi = m D^2 w_Lucy."""
-    kernel = Lucy(h)
     a = math.sqrt(m / rho)
     R = int(h / a) + 1
     n = np.arange(-R, R + 1)

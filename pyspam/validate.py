@@ -247,7 +247,7 @@ def _write(workdir: Path, checks, t, sep) -> None:
                header="t,max_separation", comments="")
     import matplotlib.pyplot as plt
 
-    from . import plots  # noqa: F401  (selects the Agg backend)
+    from .plots import save_figure  # (also selects the Agg backend)
 
     fig, ax = plt.subplots(figsize=(5, 3.5), dpi=100)
     ax.semilogy(t[1:], sep[1:], ".-")
@@ -255,8 +255,7 @@ def _write(workdir: Path, checks, t, sep) -> None:
     ax.set_ylabel("max |x_LAMMPS - x_numpy|")
     ax.set_title("LAMMPS (lepton) vs numpy, velocity Verlet")
     fig.tight_layout()
-    fig.savefig(workdir / "separation.png")
-    plt.close(fig)
+    save_figure(fig, workdir / "separation.png")
 
 
 def format_table(checks) -> str:

@@ -2,7 +2,6 @@
 dumps: every case either works or ends in the one-line error with exit status 2; never a
 traceback, a hang or a silently wrong number. Example counts are bounded to keep the suite fast."""
 
-import math
 import random
 
 import numpy as np
