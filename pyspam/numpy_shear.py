@@ -1,0 +1,477 @@
+"""Engine layer, numpy: homogeneous shear with Lees-Edwards images and the Gaussian isoenergetic SLLOD.
+
+The reference for the LAMMPS construction of :mod:`pyspam.shear`, with the same discrete scheme, step
+for step, so the two engines can be compared on a short run.
+
+Equations (Evans and Morriss; Hoover and Posch, Sec. IV and their Ref. [14]). With the streaming
+profile :math:`u_x = \\dot\\epsilon (y - y_{lo})` and peculiar velocities :math:`c = v - u`, SLLOD
+with a Gaussian multiplier :math:`\\zeta` reads
+
+.. math::
+
+    \\dot x = c_x + \\dot\\epsilon (y - y_{lo}), \\quad \\dot y = c_y, \\quad
+    m\\dot c_x = F_x - m\\dot\\epsilon c_y - \\zeta m c_x, \\quad m\\dot c_y = F_y - \\zeta m c_y .
+
+For planar shear the lab velocity :math:`v = \\dot r` obeys :math:`m \\dot v = F - \\zeta m c`:
+Newton's equations with Lees-Edwards images (images one box up are displaced by the tilt
+:math:`\\delta(t) = \\dot\\epsilon L_y t` and move faster by :math:`\\dot\\epsilon L_y`), plus the
+Gaussian force. The isoenergetic multiplier keeps :math:`E = \\Phi + \\sum m c^2/2` constant:
+
+.. math::
+
+    \\zeta = -\\dot\\epsilon\\, P_{xy} V / (2K), \\qquad P_{xy}V = \\sum_i m c_{x,i} c_{y,i}
+    + \\sum_{i<j} x_{ij} F_{y,ij} .
+
+Discrete scheme (shared with the LAMMPS run; velocity Verlet in the lab frame):
+
+1. ``v_half = v + dt/(2m) (F + f_ext)``; ``x += dt v_half``; positions are wrapped into the primary
+   cell (with ``v_x -= eps Ly`` for each upward crossing, as pyspam's LAMMPS callback does from
+   the image flags) only when the neighbour list is rebuilt;
+2. the pair forces ``F`` at the new positions, with the tilt of the new time, ``eps Ly t``
+   (LAMMPS's ``fix deform`` changes the tilt at the end of each step, after the forces, so
+   pyspam's LAMMPS box starts one step ahead; the step-0 forces therefore see ``eps Ly dt``, here
+   too). With the plain one-step lag (``box_lag=True``) the discrete energy balance is off at
+   first order in dt: at eps = 0.1 the multiplier exceeds the shear work by 1.5e-5 (dt = 0.005),
+   growing to 1e-3 over 400 time units, against 1e-9 without the lag (measured, N = 81 and 1024);
+3. the Gaussian constraint solved exactly: ``a = v_half + dt/(2m) F - u`` is the peculiar velocity
+   the step would reach without the multiplier, ``c = s a`` with ``s = sqrt(K_target / K(a))`` and
+   ``K_target = E - Phi`` (isoenergetic) or the initial ``K`` (isokinetic), and
+   ``f_ext = -zeta m c``, ``zeta = (2/dt)(1/s - 1)``, which sends ``v`` to ``c + u`` in the second
+   half kick and also enters the next step's first half kick (a velocity-dependent force evaluated
+   at the full step). The total energy is then constant to round-off at every step; ``zeta`` equals
+   the continuous Gaussian multiplier above up to the integrator's O(dt^2) energy fluctuation
+   (both are recorded).
+
+``variant="lammps-legacy"`` adds the extra term ``-eps c_y`` to ``dv_x/dt`` that LAMMPS's
+``fix nvt/sllod`` (legacy integrator, LAMMPS <= 22 Jul 2025) applies to lab-frame velocities: it
+doubles the kinetic shear coupling (``m dc_x/dt = F_x - 2 m eps c_y``). It exists only to explain
+the isothermal discrepancy of issue 5 with numbers.
+
+Geometry: a box ``[0, Lx) x [0, Ly)`` with tilt ``delta``; the Lees-Edwards minimum image of a
+separation is ``ny = round(dy/Ly)``, ``dx -= ny delta``, ``dy -= ny Ly``, ``dx -= Lx round(dx/Lx)``,
+exact when both sides exceed twice the cutoff. Pairs are found with :func:`pyspam.numpy_engine.
+neighbour_pairs` in sheared coordinates ``x' = x - (delta/Ly) y`` (an orthogonal periodic box), with
+the cutoff stretched by the largest singular value of the shear (1.281 for ``|delta| <= Lx/2`` in a
+square box), then filtered by the true distance.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ParameterError
+from .kernels import Lucy, check_positive
+from .numpy_engine import neighbour_pairs
+
+__all__ = [
+    "reduce_tilt",
+    "shear_stretch",
+    "lees_edwards_image",
+    "wrap_lees_edwards",
+    "sheared_pairs",
+    "ShearForces",
+    "shear_forces",
+    "peculiar",
+    "gaussian_zeta",
+    "ShearRecord",
+    "run_shear",
+    "VARIANTS",
+    "ENSEMBLES",
+]
+
+#: SLLOD variants: the SLLOD equations, or LAMMPS's legacy nvt/sllod coupling (kinetic term doubled)
+VARIANTS = {"sllod": 1.0, "lammps-legacy": 2.0}
+#: what the Gaussian multiplier holds constant
+ENSEMBLES = ("isoenergetic", "isokinetic")
+
+
+def reduce_tilt(tilt: float, lx: float) -> float:
+    """The tilt reduced to ``[-Lx/2, Lx/2)`` (an equivalent Lees-Edwards cell, as LAMMPS's flip)."""
+    return float(tilt - lx * math.floor(tilt / lx + 0.5))
+
+
+def shear_stretch(s: float) -> float:
+    """Largest singular value of ``[[1, -s], [0, 1]]``: how much the map ``x' = x - s y`` can
+    lengthen a vector. 1.2808 for ``|s| = 1/2``."""
+    s2 = s * s
+    lam = (2.0 + s2 + math.sqrt((2.0 + s2) ** 2 - 4.0)) / 2.0
+    return math.sqrt(lam)
+
+
+def lees_edwards_image(dx, box, tilt: float) -> np.ndarray:
+    """Lees-Edwards minimum image of separations.
+
+    Parameters
+    ----------
+    dx : array_like, shape (M, 2)
+        Separations ``r_i - r_j`` (lattice spacings), positions possibly unwrapped.
+    box : array_like, shape (2,)
+        ``(Lx, Ly)``.
+    tilt : float
+        Current image displacement ``delta`` of the cell above (any value; only ``delta mod Lx``
+        matters).
+
+    Returns
+    -------
+    ndarray, shape (M, 2)
+        ``dy`` in ``[-Ly/2, Ly/2]``, then ``dx`` in ``[-Lx/2, Lx/2]`` after the image's shift.
+    """
+    d = np.array(dx, dtype=np.float64, copy=True).reshape(-1, 2)
+    lx, ly = float(box[0]), float(box[1])
+    ny = np.floor(d[:, 1] / ly + 0.5)
+    d[:, 0] -= ny * tilt
+    d[:, 1] -= ny * ly
+    d[:, 0] -= lx * np.floor(d[:, 0] / lx + 0.5)
+    return d
+
+
+def wrap_lees_edwards(x, v, box, tilt: float, rate: float):
+    """Positions wrapped into the primary cell ``[0, Lx) x [0, Ly)``, velocities remapped.
+
+    A particle that leaves through the top (``y >= Ly``) re-enters at the bottom displaced by
+    ``-delta`` in x and with ``v_x -= rate * Ly`` (its image below moves slower by the streaming
+    difference); through the bottom the signs are reversed. The convention of LAMMPS's
+    ``fix deform ... remap v`` (which pyspam applies itself, see :mod:`pyspam.shear`); the peculiar
+    velocity ``v_x - rate*y`` is unchanged.
+
+    Parameters
+    ----------
+    x, v : array_like, shape (N, 2)
+    box : array_like, shape (2,)
+    tilt : float
+        Current tilt ``delta``.
+    rate : float
+        Shear rate ``eps = du_x/dy``.
+
+    Returns
+    -------
+    x, v : ndarray, shape (N, 2)
+        Copies.
+    """
+    x = np.array(x, dtype=np.float64, copy=True)
+    v = np.array(v, dtype=np.float64, copy=True)
+    lx, ly = float(box[0]), float(box[1])
+    ny = np.floor(x[:, 1] / ly)
+    x[:, 1] -= ny * ly
+    x[:, 0] -= ny * tilt
+    v[:, 0] -= ny * rate * ly
+    x[:, 0] = np.mod(x[:, 0], lx)
+    for k, L in ((0, lx), (1, ly)):  # (-1e-17) % L == L: map to 0, an equivalent image
+        x[x[:, k] >= L, k] = 0.0
+    return x, v
+
+
+def _check_box(box, cutoff: float) -> np.ndarray:
+    box = np.asarray(box, dtype=np.float64)
+    if box.shape != (2,) or not np.all(np.isfinite(box)) or np.any(box <= 0):
+        raise ParameterError("box", "two finite side lengths > 0", box)
+    if np.any(box <= 2.0 * cutoff * shear_stretch(0.5 * box[0] / box[1])):
+        raise ParameterError("box", f"wider than {2.0 * cutoff * shear_stretch(0.5):.4g} (twice the "
+                             "cutoff stretched by the Lees-Edwards tilt)", tuple(box.tolist()))
+    return box
+
+
+def sheared_pairs(x, box, tilt: float, cutoff: float):
+    """All pairs ``i < j`` closer than ``cutoff`` under Lees-Edwards images with tilt ``tilt``.
+
+    Parameters
+    ----------
+    x : array_like, shape (N, 2)
+        Positions (lattice spacings; unwrapped positions are fine).
+    box : array_like, shape (2,)
+        ``(Lx, Ly)``, each wider than ``2 * cutoff * shear_stretch(Lx / (2 Ly))``.
+    tilt : float
+        Current tilt.
+    cutoff : float
+        Pair distance bound (kernel radius plus any skin).
+
+    Returns
+    -------
+    i, j : ndarray of intp, shape (M,)
+        Sorted by ``(i, j)``, ``i < j``.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    cutoff = check_positive("cutoff", cutoff)
+    box = _check_box(box, cutoff)
+    t = reduce_tilt(tilt, box[0])
+    s = t / box[1]
+    xp = x.copy()
+    xp[:, 0] -= s * x[:, 1]
+    i, j = neighbour_pairs(xp, box, cutoff * shear_stretch(s) * (1.0 + 1e-12), 0.0)
+    d = lees_edwards_image(x[i] - x[j], box, t)
+    keep = np.einsum("ij,ij->i", d, d) < cutoff * cutoff
+    return i[keep], j[keep]
+
+
+@dataclass(frozen=True)
+class ShearForces:
+    """Forces and pair sums of one configuration.
+
+    Attributes
+    ----------
+    f : ndarray, shape (N, 2)
+        Pair forces ``m * a`` (SPAM form, :func:`pyspam.numpy_engine.spam_accelerations`).
+    rho : ndarray, shape (N,)
+        Densities, self term included.
+    internal : float
+        ``m sum_i e(rho_i)`` (self terms included).
+    virial : ndarray, shape (3,)
+        ``sum_{i<j} (r_ij F_ij)`` components ``xx, xy, yy`` (energy units): ``P^Phi V``.
+    n_pairs : int
+        Pairs within the kernel radius.
+    """
+
+    f: np.ndarray
+    rho: np.ndarray
+    internal: float
+    virial: np.ndarray
+    n_pairs: int
+
+
+def shear_forces(x, box, tilt: float, kernel: Lucy, eos, m: float = 1.0, pairs=None) -> ShearForces:
+    """SPAM forces of Hoover & Posch Sec. II under Lees-Edwards images.
+
+    ``m a_i = m^2 sum_j [(P/rho^2)_i + (P/rho^2)_j] F(r_ij) r_ij`` with ``F(r) = -w'(r)/r`` and
+    ``r_ij`` the Lees-Edwards minimum image; for the isomorphic gas this is the Lucy pair force.
+
+    Parameters
+    ----------
+    x : array_like, shape (N, 2)
+    box : array_like, shape (2,)
+    tilt : float
+    kernel : Lucy
+    eos : pyspam.eos.EquationOfState
+    m : float
+    pairs : tuple (i, j), optional
+        A pair list containing every pair within ``kernel.radius`` (extra pairs are harmless);
+        default :func:`sheared_pairs`.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n = len(x)
+    if pairs is None:
+        pairs = sheared_pairs(x, box, tilt, kernel.radius)
+    i, j = pairs
+    d = lees_edwards_image(x[i] - x[j], box, tilt)
+    r = np.sqrt(np.einsum("ij,ij->i", d, d))
+    w = kernel.w(r)
+    fr = kernel.f_over_r(r)
+    inside = r < kernel.radius
+    rho = m * (np.bincount(i, weights=w, minlength=n) + np.bincount(j, weights=w, minlength=n)
+               + kernel.w0)
+    A = np.asarray(eos.p_over_rho2(rho), dtype=np.float64)
+    coef = m * m * (A[i] + A[j]) * fr  # force on i from j per unit separation
+    fij = d * coef[:, None]
+    f = np.empty((n, 2))
+    for k in (0, 1):
+        f[:, k] = np.bincount(i, weights=fij[:, k], minlength=n) - np.bincount(
+            j, weights=fij[:, k], minlength=n)
+    virial = np.array([np.sum(d[:, 0] * fij[:, 0]), np.sum(d[:, 0] * fij[:, 1]),
+                       np.sum(d[:, 1] * fij[:, 1])])
+    internal = m * float(np.sum(eos.energy_per_mass(rho)))
+    return ShearForces(f=f, rho=rho, internal=internal, virial=virial, n_pairs=int(inside.sum()))
+
+
+def peculiar(x, v, rate: float, ylo: float = 0.0) -> np.ndarray:
+    """Peculiar velocities ``c = v - rate (y - ylo) e_x``, shape (N, 2)."""
+    c = np.array(v, dtype=np.float64, copy=True)
+    c[:, 0] -= rate * (np.asarray(x)[:, 1] - ylo)
+    return c
+
+
+def gaussian_zeta(c, f, virial_xy: float, rate: float, m: float, ensemble: str,
+                  coupling: float = 1.0) -> float:
+    """The continuous Gaussian multiplier at a full step.
+
+    Isoenergetic: ``zeta = -rate (coupling * sum m c_x c_y + sum x_ij F_y,ij) / (2K)``;
+    isokinetic: ``zeta = (sum c.F - coupling * rate * sum m c_x c_y) / (2K)``.
+    """
+    c = np.asarray(c)
+    two_k = m * float(np.sum(c * c))
+    pk_xy = m * float(np.sum(c[:, 0] * c[:, 1]))
+    if ensemble == "isoenergetic":
+        return -rate * (coupling * pk_xy + virial_xy) / two_k
+    return (float(np.sum(c * np.asarray(f))) - coupling * rate * pk_xy) / two_k
+
+
+def constrained_step_force(v_half, f, x, rate: float, dt: float, m: float, k_target: float,
+                           coupling: float = 1.0, ylo: float = 0.0):
+    """Solve the Gaussian constraint of one step exactly (scheme step 3 of the module notes).
+
+    Parameters
+    ----------
+    v_half : ndarray, shape (N, 2)
+        Lab velocities after the first half kick and the drift.
+    f : ndarray, shape (N, 2)
+        Pair forces at the new positions.
+    x : ndarray, shape (N, 2)
+        New positions.
+    rate, dt, m : float
+    k_target : float
+        Peculiar kinetic energy the full step must have.
+    coupling : float
+        1 for SLLOD, 2 for the legacy LAMMPS nvt/sllod coupling.
+    ylo : float
+        Bottom of the box (the streaming velocity is ``rate * (y - ylo)``).
+
+    Returns
+    -------
+    f_ext : ndarray, shape (N, 2)
+        The added force: the second half kick with ``f + f_ext`` gives ``v = c + u``; it equals
+        ``-zeta m c`` (plus ``-(coupling - 1) m rate c_y`` in x for the legacy variant).
+    c : ndarray, shape (N, 2)
+        Peculiar velocities at the full step.
+    zeta : float
+        ``(2/dt)(1/s - 1)``.
+    moments : ndarray, shape (2, 2)
+        ``sum_i c_i c_i^T`` (for the kinetic pressure tensor, ``m`` times this).
+    """
+    a = f * (0.5 * dt / m)
+    a += v_half
+    u = x[:, 1] - ylo
+    u *= rate
+    a[:, 0] -= u
+    extra = None
+    if coupling != 1.0:  # the legacy extra SLLOD kick -(coupling-1) eps c_y dt/2 on v_x
+        extra = a[:, 1] * (-(coupling - 1.0) * 0.5 * dt * rate)
+        a[:, 0] += extra
+    g = a.T @ a
+    k_a = 0.5 * m * float(g[0, 0] + g[1, 1])
+    if not (k_target > 0.0 and k_a > 0.0):
+        raise ParameterError("energy", "above the potential energy (the kinetic energy the "
+                             "constraint asks for is not positive)", k_target)
+    s = math.sqrt(k_target / k_a)
+    f_ext = a * ((2.0 * m / dt) * (s - 1.0))
+    if extra is not None:
+        f_ext[:, 0] += (2.0 * m / dt) * extra
+    a *= s
+    return f_ext, a, (2.0 / dt) * (1.0 / s - 1.0), g * (s * s)
+
+
+@dataclass(frozen=True, eq=False)
+class ShearRecord:
+    """Per-step record of :func:`run_shear` (index 0 is the initial state).
+
+    Attributes (arrays of shape (steps + 1,) unless said)
+    ----------
+    time : times
+    pk : (steps + 1, 3) kinetic ``sum m c c`` components xx, xy, yy
+    pphi : (steps + 1, 3) potential ``sum r F`` components xx, xy, yy
+    internal, kinetic : SPAM internal energy (self terms included) and peculiar kinetic energy
+    zeta, zeta_gauss : the multiplier used and the continuous Gaussian one
+    x, v : final positions (wrapped) and lab velocities, (N, 2)
+    tilt : final tilt
+    wall : seconds
+    """
+
+    time: np.ndarray
+    pk: np.ndarray
+    pphi: np.ndarray
+    internal: np.ndarray
+    kinetic: np.ndarray
+    zeta: np.ndarray
+    zeta_gauss: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    tilt: float
+    wall: float
+
+    @property
+    def total(self) -> np.ndarray:
+        return self.internal + self.kinetic
+
+
+def run_shear(x0, v0, box, kernel: Lucy, eos, *, rate: float, dt: float, steps: int,
+              energy: float | None = None, m: float = 1.0, ensemble: str = "isoenergetic",
+              variant: str = "sllod", skin: float = 1.0, box_lag: bool = False) -> ShearRecord:
+    """Integrate Gaussian SLLOD with Lees-Edwards images (the scheme of the module notes).
+
+    Parameters
+    ----------
+    x0 : array_like, shape (N, 2)
+        Positions in the primary cell ``[0, Lx) x [0, Ly)``, tilt 0 at t = 0.
+    v0 : array_like, shape (N, 2)
+        Lab velocities (peculiar plus ``rate * y``).
+    box : array_like, shape (2,)
+    kernel, eos
+        Weight function and equation of state (SPAM form).
+    rate : float
+        Shear rate (>= 0).
+    dt : float
+        Time step.
+    steps : int
+        Number of steps.
+    energy : float, optional
+        Total energy to hold (internal, self terms included, plus peculiar kinetic); default the
+        initial one.
+    ensemble : {"isoenergetic", "isokinetic"}
+    variant : {"sllod", "lammps-legacy"}
+    skin : float
+        Verlet-list skin; the list is rebuilt (and positions wrapped) when twice the largest
+        displacement plus the tilt change since the build exceeds it.
+    box_lag : bool
+        True: the forces of step n+1 see the tilt of step n (plain ``fix deform``; first-order
+        error). False (default, pyspam's LAMMPS run): the tilt of their own time, and ``eps Ly dt``
+        at step 0.
+    """
+    if ensemble not in ENSEMBLES:
+        raise ParameterError("ensemble", f"one of {', '.join(ENSEMBLES)}", ensemble)
+    if variant not in VARIANTS:
+        raise ParameterError("variant", f"one of {', '.join(VARIANTS)}", variant)
+    coupling = VARIANTS[variant]
+    box = np.asarray(box, dtype=np.float64)
+    ly = float(box[1])
+    x = np.array(x0, dtype=np.float64)
+    v = np.array(v0, dtype=np.float64)
+    t0 = time.perf_counter()
+    ahead = 0 if box_lag else 1  # the box the forces of step k see: tilt (k - 1 + ahead) eps Ly dt
+    tilt0 = rate * ly * ahead * dt
+    cut = kernel.radius + skin
+
+    def build(xb, tilt):
+        return sheared_pairs(xb, box, tilt, cut), xb.copy(), tilt
+
+    pairs, x_ref, tilt_ref = build(x, tilt0)
+    sf = shear_forces(x, box, tilt0, kernel, eos, m, pairs)
+    c = peculiar(x, v, rate)
+    zeta0 = gaussian_zeta(c, sf.f, sf.virial[1], rate, m, ensemble, coupling)
+    f_ext = -zeta0 * m * c
+    if coupling != 1.0:
+        f_ext[:, 0] -= (coupling - 1.0) * m * rate * c[:, 1]
+    k0 = 0.5 * m * float(np.sum(c * c))
+    e_target = sf.internal + k0 if energy is None else float(energy)
+    n1 = steps + 1
+    rec = {k: np.empty(n1) for k in ("internal", "kinetic", "zeta", "zeta_gauss")}
+    pk, pphi = np.empty((n1, 3)), np.empty((n1, 3))
+
+    def record(k, c, sf, zeta):
+        pk[k] = m * np.array([np.sum(c[:, 0] ** 2), np.sum(c[:, 0] * c[:, 1]), np.sum(c[:, 1] ** 2)])
+        pphi[k] = sf.virial
+        rec["internal"][k] = sf.internal
+        rec["kinetic"][k] = 0.5 * m * float(np.sum(c * c))
+        rec["zeta"][k] = zeta
+        rec["zeta_gauss"][k] = gaussian_zeta(c, sf.f, sf.virial[1], rate, m, ensemble, coupling)
+
+    record(0, c, sf, zeta0)
+    for n in range(steps):
+        v_half = v + (0.5 * dt / m) * (sf.f + f_ext)
+        x = x + dt * v_half
+        tilt_now = rate * ly * (n + ahead) * dt  # the box after the end of step n
+        disp = np.sqrt(np.max(np.sum((x - x_ref) ** 2, axis=1)))
+        if 2.0 * disp + abs(tilt_now - tilt_ref) > skin:
+            x, v_half = wrap_lees_edwards(x, v_half, box, tilt_now, rate)
+            pairs, x_ref, tilt_ref = build(x, tilt_now)
+        sf = shear_forces(x, box, tilt_now, kernel, eos, m, pairs)
+        k_target = e_target - sf.internal if ensemble == "isoenergetic" else k0
+        f_ext, c, zeta, _ = constrained_step_force(v_half, sf.f, x, rate, dt, m, k_target,
+                                                   coupling)
+        v = v_half + (0.5 * dt / m) * (sf.f + f_ext)
+        record(n + 1, c, sf, zeta)
+    tilt_end = rate * ly * steps * dt  # the tilt at the final time
+    xw, vw = wrap_lees_edwards(x, v, box, tilt_end, rate)
+    return ShearRecord(time=dt * np.arange(n1), pk=pk, pphi=pphi, internal=rec["internal"],
+                       kinetic=rec["kinetic"], zeta=rec["zeta"], zeta_gauss=rec["zeta_gauss"],
+                       x=xw, v=vw, tilt=tilt_end, wall=time.perf_counter() - t0)

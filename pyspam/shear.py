@@ -1,0 +1,994 @@
+"""Shear scene: the shear viscosity of the Lucy fluid by isoenergetic homogeneous shear (Table I).
+
+Hoover and Posch, Sec. IV, Table I: 1024 particles, Lucy's w with h = 6, rho = rho0/4, total energy
+(N/2) D^2 rho0 (self terms included), dt = 0.005, homogeneous shear u_x = eps y, and
+eta = -P_xy/eps from the last half of the run, with P_xx, P_xy, P_yy times V/N each as kinetic +
+potential.
+
+Layers, as in the rest of pyspam: :class:`Shear` is the scene (validated parameters, the lattice),
+:func:`fluid_start` makes its initial state, :func:`run_lammps_shear` is the LAMMPS engine (template
+``lammps_inputs/shear.in``), :mod:`pyspam.numpy_shear` the numpy engine with the same discrete scheme
+(:func:`run_numpy_shear`), :func:`summarize` the analysis (block averages), :func:`shear` the pipeline
+to ``results.h5``, :func:`shear_table` the Table I comparison, and :func:`add_shear_parser` /
+:func:`run_shear_command` the command line.
+
+The LAMMPS construction
+-----------------------
+* Lees-Edwards images: a triclinic box whose xy tilt grows at the engineering rate eps
+  (``fix deform 1 xy erate eps``; flips keep the tilt within half the box). A particle that
+  leaves through the top re-enters at the bottom with ``v_x -= eps Ly``: the callback applies this
+  from the change of the atom's y image flag. Not ``remap v``: LAMMPS applies that remap only when it
+  wraps atoms at re-neighbouring, while a box flip wraps the atoms that crossed since the last
+  re-neighbouring through ``Domain::remap``, which leaves velocities alone. Such an atom keeps a
+  peculiar velocity off by eps Ly (6.4 at eps = 0.1), the Gaussian multiplier then cools everyone
+  else, and the run drifts into a spurious zero-stress ordered state (seen at t = 320 at eps = 0.1
+  before this was fixed; analysis/table1_results.md).
+* The box runs one step ahead: ``fix deform`` sets the tilt at the end of a step, after the
+  forces, so the template starts the tilt at ``eps Ly dt`` and the forces of every step see the
+  box of their own time. With the plain one-step lag the discrete energy balance is off at first
+  order in dt, by an excess that grows during the run (1e-3 of the shear work after 400 time
+  units at eps = 0.1; 4e-8 without it; :mod:`pyspam.numpy_shear`).
+* SLLOD. For planar shear the SLLOD equations for the peculiar velocity ``c = v - eps (y - ylo) e_x``
+  are exactly Newton's equations for the lab velocity ``v`` with these images (the term
+  ``-eps c_y`` in ``dc_x/dt`` is the convective change of the streaming velocity), so the lab
+  velocities are integrated by ``fix nve``.
+* The isoenergetic Gaussian multiplier: ``fix external`` with a Python callback
+  (:class:`GaussianErgostat`) adds ``-zeta m c`` every step, ``zeta`` solved exactly so that
+  PE + N m D^2 w(0)/2 + sum m c^2/2 equals the target after every full step (see
+  :mod:`pyspam.numpy_shear` for the scheme). LAMMPS's energy and virial are tallied every step
+  (``fix ave/time 1 1 1``) so that the callback can read them.
+* LAMMPS's own ``fix nvt/sllod`` (Nose-Hoover) is not used. In this LAMMPS (22 Jul 2025, legacy
+  integrator) it subtracts ``eps c_y dt`` from the *lab* ``v_x`` each step, on top of the images:
+  the kinetic shear coupling is doubled, ``dc_x/dt = F_x/m - 2 eps c_y`` (measured in
+  ``tests/test_shear.py``; fixed upstream in LAMMPS PR #4781). That is the isothermal discrepancy
+  of issue 5; ``variant="lammps-legacy"`` reproduces it with the Gaussian multiplier.
+
+Fluid start
+-----------
+``side x side`` square lattice with spacing 2 in the periodic ``2 side x 2 side`` box (N/V = 1/4),
+zero-sum Gaussian velocities scaled to the target energy, run ``t_melt`` time units at rate 0 with
+the same isoenergetic construction (so the energy stays exactly the target while the lattice
+melts), then the streaming profile ``eps (y - ylo)`` is added to the velocities.
+
+Rate 0 is allowed: an equilibrium run (P_xy averages to zero, eta is reported as NaN).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from . import results as _results
+from .errors import LammpsError, ParameterError
+from .eos import IsomorphicIdealGas
+from .kernels import Lucy, check_positive
+from .lammps_engine import (DUMP_FILE, LammpsSession, fill_template, setup_commands)
+from .numpy_engine import density, wrap_positions
+from .numpy_shear import (ENSEMBLES, VARIANTS, constrained_step_force, gaussian_zeta,
+                          reduce_tilt, run_shear, shear_stretch)
+from .results import write_results
+from .scenes import check_int
+from .table import TableSpec
+
+RESULTS_FILE = "results.h5"
+MELT_DIR = "melt"
+NEIGHBOUR_SKIN = 1.0
+MAX_SIDE = 256
+FIX_ERGOSTAT = "ergostat"  # the fix external ID in lammps_inputs/shear.in
+
+#: Table I of the paper: (tau, eps, eta, Pxx_kin, Pxx_pot, Pxy_kin, Pxy_pot, Pyy_kin, Pyy_pot),
+#: pressures times V/N; tau is the total run time, the last half of which was averaged.
+TABLE_I = (
+    (200000, 0.0001, 28.5, 0.3586, 0.1225, -0.0114, 0.0000, 0.3582, 0.1225),
+    (86500, 0.0002, 27, 0.3618, 0.1225, -0.0212, 0.0001, 0.3551, 0.1225),
+    (18000, 0.0004, 29, 0.3763, 0.1224, -0.0472, 0.0001, 0.3410, 0.1224),
+    (20000, 0.0005, 29, 0.4005, 0.1223, -0.0582, 0.0001, 0.3174, 0.1223),
+    (180000, 0.0050, 7.99, 0.5161, 0.1217, -0.1606, 0.0007, 0.2032, 0.1226),
+    (70000, 0.0100, 4.356, 0.5547, 0.1214, -0.1750, 0.0008, 0.1641, 0.1231),
+    (30000, 0.0200, 2.094, 0.5993, 0.1211, -0.1684, 0.0009, 0.1196, 0.1236),
+    (80000, 0.0500, 0.720, 0.6461, 0.1208, -0.1447, 0.0008, 0.0730, 0.1242),
+    (30000, 0.1000, 0.307, 0.6706, 0.1207, -0.1234, 0.0006, 0.0486, 0.1246),
+)
+TABLE_I_COLUMNS = ("tau", "eps", "eta", "Pxx_kin", "Pxx_pot", "Pxy_kin", "Pxy_pot", "Pyy_kin",
+                   "Pyy_pot")
+#: the Table I rates the validation runs (``pyspam shear --table`` default)
+TABLE_RATES = (0.1, 0.05, 0.02, 0.01)
+
+#: the quantities averaged: pressures times V/N (kinetic, potential), kT, energies, multipliers
+QUANTITIES = ("Pxx_kin", "Pxx_pot", "Pxy_kin", "Pxy_pot", "Pyy_kin", "Pyy_pot", "kT", "K", "PE",
+              "zeta", "zeta_gauss")
+
+_SERIES_UNITS = {
+    "Pxx_kin": "m D^2 rho0 (P V/N)", "Pxx_pot": "m D^2 rho0 (P V/N)",
+    "Pxy_kin": "m D^2 rho0 (P V/N)", "Pxy_pot": "m D^2 rho0 (P V/N)",
+    "Pyy_kin": "m D^2 rho0 (P V/N)", "Pyy_pot": "m D^2 rho0 (P V/N)",
+    "Pxx": "m D^2 rho0 (P V/N)", "Pxy": "m D^2 rho0 (P V/N)", "Pyy": "m D^2 rho0 (P V/N)",
+    "kT": "m D^2 rho0", "K": "m D^2 rho0", "PE": "m D^2 rho0", "zeta": "D rho0/m",
+    "zeta_gauss": "D rho0/m", "sample_time": "m/(D rho0)", "checkpoint_step": "1",
+    "checkpoint_time": "m/(D rho0)", "checkpoint_E_total": "m D^2 rho0",
+    "checkpoint_energy_error": "1", "checkpoint_Pxy_lammps": "m D^2 rho0 (P V/N)",
+}
+# register the shear series' units with the storage layer (results.h5 stores a units attribute
+# for every series)
+for _k, _u in _SERIES_UNITS.items():
+    _results.SERIES_UNITS.setdefault(_k, _u)
+
+
+def enskog_eta(kT: float, h: float = 6.0, m: float = 1.0, D: float = 1.0) -> float:
+    """Enskog estimate of the intrinsic SPAM viscosity, eta = (sqrt(m kT)/h) (kT h^2/(m D^2))^2
+    (paper Sec. IV; 19 D rho0 at kT = 0.375 D^2 rho0, h = 6)."""
+    return math.sqrt(m * kT) / h * (kT * h * h / (m * D * D)) ** 2
+
+
+def table_i_row(rate: float) -> dict | None:
+    """The Table I row at ``rate`` (a dict keyed by :data:`TABLE_I_COLUMNS`), or None."""
+    for row in TABLE_I:
+        if math.isclose(row[1], rate, rel_tol=1e-9):
+            return dict(zip(TABLE_I_COLUMNS, row))
+    return None
+
+
+def _check_nonnegative(name: str, value) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(name, "a finite number >= 0", value) from None
+    if not math.isfinite(x) or x < 0.0:
+        raise ParameterError(name, "a finite number >= 0", value)
+    return x
+
+
+@dataclass(frozen=True)
+class Shear:
+    """Homogeneous isoenergetic shear of the Lucy fluid (paper Sec. IV, Table I).
+
+    Parameters
+    ----------
+    rate : float
+        Shear rate eps = du_x/dy (finite, >= 0; 0 is an equilibrium run), in D rho0/m.
+    time : float
+        Shear run length (> 0), in m/(D rho0); the last half is averaged.
+    dt : float
+        Time step (> 0); the paper's 0.005.
+    side : int
+        N = side^2 particles in a periodic ``2 side x 2 side`` box (N/V = rho0/4); 32 gives the
+        paper's N = 1024. At least 8: the box must exceed twice h stretched by the tilt (the numpy
+        engine, with its neighbour skin of 1, needs 9).
+    seed : int
+        Seed of the lattice velocities (>= 0).
+    energy : float
+        Total energy per particle (internal with the self term, plus peculiar kinetic), in
+        m D^2 rho0; the paper's rho0 D^2 / 2 = 0.5.
+    h : float
+        Lucy kernel range (> 0); the paper's 6.
+    t_melt : float
+        Time (>= 0) of the equilibrium isoenergetic run that melts the lattice before shearing.
+    blocks : int
+        Blocks (>= 2) of the second half for the statistical errors (the larger of the errors from
+        ``blocks`` and ``blocks // 2`` blocks is reported).
+    ensemble : {"isoenergetic", "isokinetic"}
+        What the Gaussian multiplier holds: the total energy (the paper) or the peculiar kinetic
+        energy (for comparison with isothermal runs).
+    variant : {"sllod", "lammps-legacy"}
+        SLLOD, or LAMMPS's legacy nvt/sllod coupling (kinetic shear term doubled), kept to explain
+        the isothermal discrepancy.
+    """
+
+    rate: float = 0.1
+    time: float = 1000.0
+    dt: float = 0.005
+    side: int = 32
+    seed: int = 1
+    energy: float = 0.5
+    h: float = 6.0
+    t_melt: float = 50.0
+    blocks: int = 10
+    ensemble: str = "isoenergetic"
+    variant: str = "sllod"
+    m: float = 1.0
+    D: float = 1.0
+    rho0: float = 1.0
+
+    def __post_init__(self):
+        set_ = lambda k, val: object.__setattr__(self, k, val)  # noqa: E731 (frozen dataclass)
+        set_("rate", _check_nonnegative("rate", self.rate))
+        set_("time", check_positive("time", self.time))
+        set_("dt", check_positive("dt", self.dt))
+        set_("side", check_int("side", self.side, 1, MAX_SIDE))
+        set_("seed", check_int("seed", self.seed, 0))
+        set_("energy", check_positive("energy", self.energy))
+        set_("h", check_positive("h", self.h))
+        set_("t_melt", _check_nonnegative("t-melt", self.t_melt))
+        set_("blocks", check_int("blocks", self.blocks, 2, 1000))
+        if self.ensemble not in ENSEMBLES:
+            raise ParameterError("ensemble", f"one of {', '.join(ENSEMBLES)}", self.ensemble)
+        if self.variant not in VARIANTS:
+            raise ParameterError("variant", f"one of {', '.join(VARIANTS)}", self.variant)
+        if self.m != 1.0 or self.D != 1.0 or self.rho0 != 1.0:
+            raise ParameterError("m, D, rho0", "1 (pyspam's reduced units)", (self.m, self.D, self.rho0))
+        need = 2.0 * self.h * shear_stretch(0.5)
+        if self.box_side <= need:
+            raise ParameterError(
+                "side", f"larger than {need / 2:.4g} (the periodic box 2*side must exceed 2h = "
+                f"{2 * self.h:g} stretched by the Lees-Edwards tilt, up to half the box: {need:.4g})",
+                self.side)
+        max_rate = 0.5 * NEIGHBOUR_SKIN / (self.box_side * self.dt)
+        if self.rate > max_rate:
+            raise ParameterError(
+                "rate", f"at most {max_rate:.4g} at dt = {self.dt:g}, side = {self.side} (the "
+                "images above the box move rate*2*side*dt per step, at most half the neighbour skin)",
+                self.rate)
+        if self.steps < 2 * self.blocks:
+            raise ParameterError("time", f"at least {2 * self.blocks * self.dt:g} (2 x {self.blocks} "
+                                 f"blocks of at least one step of dt = {self.dt:g})", self.time)
+        if self.dt > 0.1:
+            raise ParameterError("dt", "at most 0.1 (the Lucy fluid's collision time is about 1)",
+                                 self.dt)
+
+    # ---------------------------------------------------------------- derived numbers
+    @property
+    def kernel(self) -> Lucy:
+        return Lucy(self.h)
+
+    @property
+    def n(self) -> int:
+        return self.side**2
+
+    @property
+    def box_side(self) -> float:
+        return 2.0 * self.side
+
+    @property
+    def box(self) -> np.ndarray:
+        return np.full(2, self.box_side)
+
+    @property
+    def volume(self) -> float:
+        return self.box_side**2
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.time / self.dt))
+
+    @property
+    def melt_steps(self) -> int:
+        return int(round(self.t_melt / self.dt))
+
+    @property
+    def sample_every(self) -> int:
+        """Steps per stored sample: 1 time unit at dt = 0.005 (200 steps), fewer for short runs so
+        that the second half holds at least 2 samples per block."""
+        return max(1, min(int(round(1.0 / self.dt)), self.steps // (4 * self.blocks)))
+
+    @property
+    def e_total(self) -> float:
+        """Target total energy, N * energy (self terms included)."""
+        return self.n * self.energy
+
+    @property
+    def e_self(self) -> float:
+        """Self terms N m D^2 w(0)/2 (LAMMPS's PE omits them)."""
+        return 0.5 * self.n * self.m * self.D**2 * self.kernel.w0
+
+    @property
+    def coupling(self) -> float:
+        return VARIANTS[self.variant]
+
+    def lattice(self) -> np.ndarray:
+        """Square lattice (N, 2), spacing 2, points at odd coordinates in ``[0, 2 side)^2``."""
+        g = 2.0 * np.arange(self.side) + 1.0
+        gx, gy = np.meshgrid(g, g, indexing="ij")
+        return np.column_stack([gx.ravel(), gy.ravel()])
+
+    def lattice_state(self):
+        """Lattice positions and zero-sum Gaussian velocities with the total energy exactly
+        ``N * energy`` (exact Lucy densities, self terms included). Returns ``(x, v)``."""
+        x = self.lattice()
+        rho = density(x, self.box, self.kernel, self.m)
+        k_target = self.e_total - 0.5 * self.D**2 * float(np.sum(rho))
+        if k_target <= 0.0:
+            raise ParameterError("energy", f"above the lattice's internal energy per particle "
+                                 f"{(self.e_total - k_target) / self.n:.6g}", self.energy)
+        rng = np.random.default_rng(self.seed)
+        v = rng.standard_normal((self.n, 2))
+        v -= v.mean(axis=0)
+        v *= math.sqrt(k_target / (0.5 * self.m * np.sum(v * v)))
+        return x, v
+
+    def parameters(self) -> dict:
+        return {"scene": "shear", "rate": self.rate, "time": self.time, "dt": self.dt,
+                "side": self.side, "N": self.n, "box_side": self.box_side, "seed": self.seed,
+                "energy_per_particle": self.energy, "E_total_target": self.e_total,
+                "h": self.h, "t_melt": self.t_melt, "blocks": self.blocks,
+                "ensemble": self.ensemble, "variant": self.variant, "steps": self.steps,
+                "melt_steps": self.melt_steps, "sample_every": self.sample_every,
+                "m": self.m, "D": self.D, "rho0": self.rho0, "number_density": self.n / self.volume,
+                "e_self": self.e_self}
+
+
+# ------------------------------------------------------------------------------------------------
+# the LAMMPS engine
+
+
+class GaussianErgostat:
+    """The ``fix external`` callback: the Gaussian multiplier of SLLOD, solved exactly every step.
+
+    Called by LAMMPS in ``post_force`` with the positions of the new step; the velocities are then
+    the half-step ones and ``f`` holds the pair forces. It sets the external force so that the
+    second half kick of ``fix nve`` ends on the constrained velocities (scheme of
+    :mod:`pyspam.numpy_shear`), and accumulates the per-step pressure tensor, energies and
+    multipliers into samples of ``sample_every`` steps. A repeated call at the same step (the
+    set-up of a continued ``run``) returns the same force.
+    """
+
+    def __init__(self, lmp, scene: Shear, rate: float, *, ylo: float = 0.0, ly: float | None = None,
+                 ensemble: str | None = None, record: bool = True, remap: bool = True):
+        self.lmp = lmp
+        ly = scene.box_side if ly is None else ly
+        self.rate = rate
+        self.dt = scene.dt
+        self.m = scene.m
+        self.n = scene.n
+        self.ylo = ylo
+        self.volume = scene.volume
+        self.ensemble = ensemble or scene.ensemble
+        self.coupling = scene.coupling if rate > 0 else 1.0
+        self.pe_target = scene.e_total - scene.e_self  # target of LAMMPS PE + peculiar K
+        self.sample_every = scene.sample_every
+        self.record = record
+        self.k_fixed = None
+        self.last_step = None
+        self.cached = None
+        self.acc = np.zeros(len(QUANTITIES))
+        self.count = 0
+        self.samples: list[np.ndarray] = []
+        self.sample_steps: list[int] = []
+        self.calls = 0
+        self.ly = ly
+        self.img_bits = int(lmp.extract_setting("IMGBITS"))
+        self.img_mask = int(lmp.extract_setting("IMGMASK"))
+        self.img_max = int(lmp.extract_setting("IMGMAX"))
+        self.image_y = np.zeros(scene.n + 1, dtype=np.int64)  # by atom id
+        self.remaps = 0
+        self.remap = remap
+
+    def _remap_velocities(self, tag, v, nlocal, first: bool) -> None:
+        """Lees-Edwards velocity remap from the y image flags: ``v_x -= k rate Ly`` for an atom
+        wrapped ``k`` times upward since the last call (LAMMPS wraps atoms at re-neighbouring and,
+        without touching velocities, at box flips, so ``remap v`` would miss the latter)."""
+        image = self.lmp.numpy.extract_atom("image")[:nlocal].astype(np.int64)
+        iy = ((image >> self.img_bits) & self.img_mask) - self.img_max
+        tag = np.asarray(tag[:nlocal]).reshape(-1)
+        if not first:
+            dk = iy - self.image_y[tag]
+            moved = np.nonzero(dk)[0]
+            if moved.size:
+                v[moved, 0] -= dk[moved] * (self.rate * self.ly)
+                self.remaps += int(np.abs(dk[moved]).sum())
+        self.image_y[tag] = iy
+
+    def __call__(self, caller, step, nlocal, tag, x, fext):
+        lmp = self.lmp
+        if step == self.last_step:
+            fext[:, :2] = self.cached
+            fext[:, 2] = 0.0
+            return
+        self.calls += 1
+        v = lmp.numpy.extract_atom("v")[:nlocal, :2]
+        if self.remap:
+            self._remap_velocities(tag, v, nlocal, self.last_step is None)
+        f = lmp.numpy.extract_atom("f")[:nlocal, :2]
+        xy = x[:nlocal, :2]
+        pe = float(lmp.extract_compute("thermo_pe", 0, 0))
+        vir = lmp.numpy.extract_compute("virial", 0, 1)
+        vxx, vyy, vxy = (float(vir[0]) * self.volume, float(vir[1]) * self.volume,
+                         float(vir[3]) * self.volume)
+        m, rate = self.m, self.rate
+        if self.last_step is None:  # set-up of the first run: v is a full-step velocity
+            c = np.array(v)
+            c[:, 0] -= rate * (xy[:, 1] - self.ylo)
+            if self.k_fixed is None:
+                self.k_fixed = 0.5 * m * float(np.sum(c * c))
+            zeta = gaussian_zeta(c, f, vxy, rate, m, self.ensemble, self.coupling)
+            fe = -zeta * m * c
+            if self.coupling != 1.0:
+                fe[:, 0] -= (self.coupling - 1.0) * m * rate * c[:, 1]
+            fext[:, :2] = fe
+            fext[:, 2] = 0.0
+            self.cached = fe
+            self.last_step = step
+            return
+        k_target = self.pe_target - pe if self.ensemble == "isoenergetic" else self.k_fixed
+        fe, c, zeta, g = constrained_step_force(v, f, xy, rate, self.dt, m, k_target,
+                                                self.coupling, self.ylo)
+        fext[:, :2] = fe
+        fext[:, 2] = 0.0
+        self.cached = fe
+        self.last_step = step
+        if not self.record:
+            return
+        n = self.n
+        two_k = m * float(g[0, 0] + g[1, 1])
+        pk_xy = m * float(g[0, 1])
+        if self.ensemble == "isoenergetic":
+            zg = -rate * (self.coupling * pk_xy + vxy) / two_k
+        else:
+            zg = (float(np.sum(c * f)) - self.coupling * rate * pk_xy) / two_k
+        acc = self.acc
+        acc[0] += m * g[0, 0] / n
+        acc[1] += vxx / n
+        acc[2] += pk_xy / n
+        acc[3] += vxy / n
+        acc[4] += m * g[1, 1] / n
+        acc[5] += vyy / n
+        acc[6] += 0.5 * two_k / (n - 1)
+        acc[7] += 0.5 * two_k
+        acc[8] += pe
+        acc[9] += zeta
+        acc[10] += zg
+        self.count += 1
+        if self.count == self.sample_every:
+            self.samples.append(acc / self.count)
+            self.sample_steps.append(int(step))
+            self.acc = np.zeros(len(QUANTITIES))
+            self.count = 0
+
+
+@dataclass
+class ShearRun:
+    """What a LAMMPS shear run returns.
+
+    ``samples`` (S, len(QUANTITIES)) are means over ``sample_every`` steps ending at
+    ``sample_steps``; ``checkpoints`` hold LAMMPS's own thermo (PE, temp/deform kinetic energy,
+    the P_xy of ``compute pressure`` with ``temp/deform``) at a few steps, an independent check.
+    """
+
+    samples: np.ndarray
+    sample_steps: np.ndarray
+    checkpoint_step: np.ndarray
+    checkpoint_E_total: np.ndarray
+    checkpoint_Pxy_lammps: np.ndarray
+    x_final: np.ndarray
+    v_final: np.ndarray
+    tilt_final: float
+    wall_md: float
+    wall_setup: float
+    table_error: dict
+    lammps_version: str
+    callback_calls: int
+    extra: dict = field(default_factory=dict)
+
+
+def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, pair,
+                record: bool = True, checkpoints: int = 20, dump_every: int = 0,
+                progress=None, lammps_remap: bool = False) -> ShearRun:
+    """One LAMMPS session of the shear template (also the melt, at rate 0).
+
+    ``lammps_remap=True`` leaves the velocity remap to LAMMPS's ``remap v`` (which misses atoms
+    wrapped at box flips): only for the study that shows the consequence.
+    """
+    run_dir = Path(run_dir).resolve()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    lo, hi = np.zeros(2), scene.box
+    thermo_every = max(1, steps // max(1, checkpoints))
+    lines = setup_commands(run_dir, x, v, lo, hi, pair) + fill_template(
+        "shear", {"skin": NEIGHBOUR_SKIN, "dt": scene.dt, "rate": rate,
+                  "ergostat": FIX_ERGOSTAT, "thermo_every": thermo_every,
+                  "remap": "v" if lammps_remap else "none",
+                  "tilt0": rate * scene.box_side * scene.dt})
+    n = scene.n
+    ck_step, ck_e, ck_pxy = [], [], []
+    wall_md = 0.0
+    with LammpsSession(run_dir) as s:
+        version = str(s.lmp.version())
+        s.commands(lines)
+        if dump_every:
+            s.command(f"dump trajectory all custom {int(dump_every)} {DUMP_FILE} id x y z vx vy vz")
+            s.command("dump_modify trajectory sort id format float %.17g")
+        terr = pair.measured_error(run_dir)
+        blo, bhi = s.lmp.extract_box()[:2]
+        cb = GaussianErgostat(s.lmp, scene, rate, ylo=float(blo[1]), ly=float(bhi[1] - blo[1]),
+                              record=record, remap=not lammps_remap)
+        s.lmp.set_fix_external_callback(FIX_ERGOSTAT, cb, None)
+
+        def checkpoint():
+            step = int(s.lmp.get_thermo("step"))
+            pe = s.thermo("pe")
+            t_def = float(s.lmp.extract_compute("tdeform", 0, 0))
+            k = t_def * (n - 1)  # temp/deform in 2D: dof = 2N - 2
+            p = s.lmp.numpy.extract_compute("pdeform", 0, 1)
+            ck_step.append(step)
+            ck_e.append(pe + k + scene.e_self)
+            ck_pxy.append(float(p[3]) * scene.volume / n)
+
+        chunks = np.unique(np.linspace(0, steps, min(checkpoints, steps) + 1).round().astype(int))
+        done = 0
+        for k, stop in enumerate(chunks[1:]):
+            tic = time.perf_counter()
+            s.command(f"run {int(stop - done)} start 0 stop {int(steps)}"
+                      + ("" if k == 0 else " pre no post no"))
+            wall_md += time.perf_counter() - tic
+            done = int(stop)
+            checkpoint()
+            if progress is not None:
+                progress(done, steps)
+        if cb.calls != steps + 1:
+            raise LammpsError(f"LAMMPS error: the ergostat callback ran {cb.calls} times for "
+                              f"{steps} steps (expected {steps + 1})")
+        xf, vf = s.atoms_by_id("x"), s.atoms_by_id("v")
+        box = s.lmp.extract_box()
+        # the box runs one step ahead (lammps_inputs/shear.in): the tilt at the final time is
+        lx = float(box[1][0] - box[0][0])
+        tilt = reduce_tilt(float(box[2]) - rate * (box[1][1] - box[0][1]) * scene.dt, lx)
+    wall_setup = time.perf_counter() - t0 - wall_md
+    samples = np.array(cb.samples) if cb.samples else np.zeros((0, len(QUANTITIES)))
+    return ShearRun(samples=samples, sample_steps=np.array(cb.sample_steps, dtype=np.int64),
+                    checkpoint_step=np.array(ck_step), checkpoint_E_total=np.array(ck_e),
+                    checkpoint_Pxy_lammps=np.array(ck_pxy), x_final=xf, v_final=vf,
+                    tilt_final=tilt, wall_md=wall_md, wall_setup=wall_setup, table_error=terr,
+                    lammps_version=version, callback_calls=cb.calls,
+                    extra={"velocity_remaps": cb.remaps})
+
+
+@dataclass(frozen=True)
+class ShearStart:
+    """The fluid start: positions in ``[0, 2 side)^2`` and lab velocities (peculiar + eps y),
+    with how it was made."""
+
+    x: np.ndarray
+    v: np.ndarray
+    info: dict
+
+
+def fluid_start(scene: Shear, run_dir, *, pair=None) -> ShearStart:
+    """Melt the lattice at constant energy (rate 0, ``t_melt``) in LAMMPS, in ``run_dir/melt``;
+    then add the streaming profile ``rate * y`` to the velocities.
+
+    The melt runs the same isoenergetic construction as the shear, so the melted state has total
+    energy ``N * energy`` to round-off in LAMMPS's (table) energy; its exact-Lucy energy differs by
+    at most the table's energy error (both stored).
+    """
+    pair = pair or TableSpec(scene.kernel, m=scene.m, D=scene.D)
+    x, v = scene.lattice_state()
+    t0 = time.perf_counter()
+    info = {"start": "lattice, spacing 2, Gaussian velocities at the target energy"}
+    if scene.melt_steps > 0:
+        melt_scene = replace(scene, ensemble="isoenergetic")
+        r = _lammps_run(melt_scene, Path(run_dir) / MELT_DIR, x, v, rate=0.0,
+                        steps=scene.melt_steps, pair=pair, record=False, checkpoints=1)
+        x = wrap_positions(r.x_final, scene.box)
+        v = r.v_final - r.v_final.mean(axis=0)
+        info["start"] = (f"lattice, spacing 2, Gaussian velocities, then {scene.t_melt:g} time units"
+                         " at rate 0 and constant total energy")
+        info["melt_energy_error"] = float(abs(r.checkpoint_E_total[-1] - scene.e_total) / scene.e_total)
+    rho = density(x, scene.box, scene.kernel, scene.m)
+    k = 0.5 * scene.m * float(np.sum(v * v))
+    info["start_energy_exact_lucy"] = 0.5 * scene.D**2 * float(np.sum(rho)) + k
+    info["start_kT"] = k / (scene.n - 1)
+    info["wall_melt"] = time.perf_counter() - t0
+    v = v.copy()
+    v[:, 0] += scene.rate * x[:, 1]
+    return ShearStart(x=x, v=v, info=info)
+
+
+def run_lammps_shear(scene: Shear, run_dir, start: ShearStart, *, pair=None, dump: bool = False,
+                     checkpoints: int = 20, progress=None) -> ShearRun:
+    """Run the shear in LAMMPS from ``start`` (template ``lammps_inputs/shear.in``).
+
+    Parameters
+    ----------
+    scene : Shear
+    run_dir : path
+        Receives ``in.lammps``, ``log.lammps``, the data and table files (and the dump).
+    start : ShearStart
+    pair : TableSpec or LeptonSpec, optional
+        How LAMMPS evaluates Lucy's potential (default the pyspam table).
+    dump : bool
+        Write ``trajectory.lammpstrj`` every ``sample_every`` steps.
+    checkpoints : int
+        How many times LAMMPS's own energy and P_xy are read (the run is split into that many
+        ``run`` commands).
+    """
+    pair = pair or TableSpec(scene.kernel, m=scene.m, D=scene.D)
+    return _lammps_run(scene, run_dir, start.x, start.v, rate=scene.rate, steps=scene.steps,
+                       pair=pair, checkpoints=checkpoints,
+                       dump_every=scene.sample_every if dump else 0, progress=progress)
+
+
+def run_numpy_shear(scene: Shear, start: ShearStart, steps: int | None = None):
+    """The same scene in the numpy engine (:func:`pyspam.numpy_shear.run_shear`), exact Lucy."""
+    return run_shear(start.x, start.v, scene.box, scene.kernel,
+                     IsomorphicIdealGas(D=scene.D, m=scene.m), rate=scene.rate, dt=scene.dt,
+                     steps=scene.steps if steps is None else steps, energy=scene.e_total,
+                     m=scene.m, ensemble=scene.ensemble, variant=scene.variant,
+                     skin=NEIGHBOUR_SKIN)
+
+
+# ------------------------------------------------------------------------------------------------
+# analysis
+
+
+def block_error(values, blocks: int) -> tuple[float, float]:
+    """Mean and its standard error from ``blocks`` equal consecutive blocks of ``values`` (1-D);
+    samples that do not fill a block are dropped from the start."""
+    values = np.asarray(values, dtype=np.float64)
+    per = len(values) // blocks
+    if per < 1:
+        return float(np.mean(values)) if len(values) else math.nan, math.nan
+    v = values[len(values) - per * blocks:]
+    means = v.reshape(blocks, per).mean(axis=1)
+    return float(v.mean()), float(means.std(ddof=1) / math.sqrt(blocks))
+
+
+def stat_error(values, blocks: int) -> tuple[float, float]:
+    """Mean and the larger of the standard errors from ``blocks`` and ``blocks // 2`` blocks.
+
+    The stress of this fluid has correlation times of tens to hundreds of time units, and the block
+    error still grows between 20, 10 and 5 blocks of the runs in analysis/table1_results.md (by up
+    to 1.4x from 10 to 5): the 10-block error alone is too small.
+    """
+    mean, e1 = block_error(values, blocks)
+    _, e2 = block_error(values, max(2, blocks // 2))
+    return mean, max(e1, e2) if math.isfinite(e2) else e1
+
+
+def summarize(scene: Shear, samples: np.ndarray) -> dict:
+    """Second-half averages and block errors of every quantity, eta and the Enskog estimate.
+
+    Returns a dict with ``<q>`` and ``<q>_error`` (:func:`stat_error`) for each of
+    :data:`QUANTITIES`, the totals ``Pxx``, ``Pxy``, ``Pyy`` (kinetic + potential),
+    ``eta = -Pxy (N/V) / rate`` with ``eta_error`` (NaN at rate 0), ``enskog_eta`` at the measured
+    kT, ``averaged_time``.
+    """
+    samples = np.asarray(samples)
+    half = samples[len(samples) // 2:]
+    out = {}
+    for k, q in enumerate(QUANTITIES):
+        out[q], out[f"{q}_error"] = stat_error(half[:, k], scene.blocks)
+    for comp in ("xx", "xy", "yy"):
+        tot = half[:, QUANTITIES.index(f"P{comp}_kin")] + half[:, QUANTITIES.index(f"P{comp}_pot")]
+        out[f"P{comp}"], out[f"P{comp}_error"] = stat_error(tot, scene.blocks)
+    rho_n = scene.n / scene.volume
+    if scene.rate > 0:
+        out["eta"] = -out["Pxy"] * rho_n / scene.rate
+        out["eta_error"] = out["Pxy_error"] * rho_n / scene.rate
+    else:
+        out["eta"] = out["eta_error"] = math.nan
+    out["enskog_eta"] = enskog_eta(out["kT"], scene.h, scene.m, scene.D)
+    out["enskog_eta_paper"] = enskog_eta(0.375, scene.h, scene.m, scene.D)
+    out["averaged_time"] = len(half) * scene.sample_every * scene.dt
+    out["zeta_minus_gauss_rms"] = float(np.sqrt(np.mean(
+        (half[:, QUANTITIES.index("zeta")] - half[:, QUANTITIES.index("zeta_gauss")]) ** 2)))
+    return out
+
+
+def paper_uncertainty(summary: dict, row: dict, key: str) -> float:
+    """An estimate of Table I's statistical error of ``key``: our block error scaled by the square
+    root of the ratio of averaging times (ours over the paper's tau/2), combined with the rounding
+    of the printed value (half a unit of its last digit, over sqrt 3)."""
+    ours = summary[f"{key}_error"]
+    scaled = ours * math.sqrt(summary["averaged_time"] / (row["tau"] / 2.0))
+    text = f"{row[key]}"
+    digits = len(text.split(".")[1]) if "." in text else 0
+    rounding = 0.5 * 10.0**(-digits) / math.sqrt(3.0)
+    return math.hypot(scaled, rounding)
+
+
+def compare_table_i(scene: Shear, summary: dict) -> dict:
+    """Our values against Table I's at this rate: for eta and each pressure part, the difference,
+    the combined uncertainty and ``z = diff / combined``. Empty if the rate is not in Table I."""
+    row = table_i_row(scene.rate)
+    if row is None:
+        return {}
+    out = {"paper_tau": row["tau"]}
+    for key in ("eta", "Pxx_kin", "Pxx_pot", "Pxy_kin", "Pxy_pot", "Pyy_kin", "Pyy_pot"):
+        sp = paper_uncertainty(summary, row, key)
+        comb = math.hypot(summary[f"{key}_error"], sp)
+        diff = summary[key] - row[key]
+        out[f"paper_{key}"] = row[key]
+        out[f"paper_{key}_error_estimate"] = sp
+        out[f"{key}_z"] = diff / comb if comb > 0 else math.inf
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# the pipeline
+
+
+@dataclass
+class ShearReport:
+    run_dir: Path
+    results_file: Path
+    attrs: dict
+    series: dict
+    summary: dict
+
+
+def shear(scene: Shear, out=None, *, force: bool = False, dump: bool = False,
+          verbose: bool = False, command_line: str = "", pair=None) -> ShearReport:
+    """Fluid start, LAMMPS shear run, second-half analysis, ``results.h5`` in the run directory.
+
+    Attributes written: every scene parameter, ``eta``, ``eta_error`` and each averaged quantity
+    with its ``_error``, the Table I values and z-scores at this rate, the Enskog estimates,
+    ``energy_error_max`` (LAMMPS's own PE + temp/deform kinetic energy + self terms against the
+    target, at the checkpoints), wall times and versions. Series: per-sample means of the pressure
+    parts, kT, K, PE and the multipliers, and the checkpoints.
+    """
+    from .runs import new_run_dir, versions
+
+    t0 = time.perf_counter()
+    run_dir = new_run_dir(out, force, f"shear-eps{scene.rate:g}")
+    pair = pair or TableSpec(scene.kernel, m=scene.m, D=scene.D)
+    bar = None
+    if verbose:
+        from MDAnalysis.lib.log import ProgressBar
+
+        bar = ProgressBar(total=scene.steps, desc=f"shear eps={scene.rate:g} (steps)", unit="step")
+    progress = (lambda k, n: bar.update(k - bar.n)) if bar else None
+    try:
+        start = fluid_start(scene, run_dir, pair=pair)
+        md = run_lammps_shear(scene, run_dir, start, pair=pair, dump=dump, progress=progress)
+    except LammpsError as exc:
+        exc.run_dir = run_dir
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    summary = summarize(scene, md.samples)
+    cmp = compare_table_i(scene, summary)
+    e_err = np.abs(md.checkpoint_E_total - scene.e_total) / scene.e_total
+    series = {"sample_time": md.sample_steps * scene.dt}
+    for k, q in enumerate(QUANTITIES):
+        series[q] = md.samples[:, k]
+    for comp in ("xx", "xy", "yy"):
+        series[f"P{comp}"] = series[f"P{comp}_kin"] + series[f"P{comp}_pot"]
+    series.update({"checkpoint_step": md.checkpoint_step,
+                   "checkpoint_time": md.checkpoint_step * scene.dt,
+                   "checkpoint_E_total": md.checkpoint_E_total,
+                   "checkpoint_energy_error": (md.checkpoint_E_total - scene.e_total) / scene.e_total,
+                   "checkpoint_Pxy_lammps": md.checkpoint_Pxy_lammps})
+    attrs = {**scene.parameters(), **summary, **cmp, **start.info, **md.table_error,
+             "engine": "lammps", "integrator": "verlet (fix nve) + Gaussian multiplier (fix external)",
+             "pair_style": pair.pair_style, "neighbour_skin": NEIGHBOUR_SKIN,
+             "energy_error_max": float(e_err.max()) if len(e_err) else math.nan,
+             "wall_md": md.wall_md, "wall_md_setup": md.wall_setup,
+             "us_per_step": 1e6 * md.wall_md / scene.steps,
+             "tilt_final": md.tilt_final, "velocity_remaps": md.extra["velocity_remaps"],
+             "box_one_step_ahead": True,
+             "work_balance": summary["zeta"] / summary["zeta_gauss"] - 1.0
+             if summary["zeta_gauss"] else math.nan,
+             "command_line": command_line, **versions(),
+             "complete": True}
+    attrs["wall_total"] = time.perf_counter() - t0
+    path = write_results(run_dir / RESULTS_FILE, attrs, series, force=force)
+    return ShearReport(run_dir, path, attrs, series, summary)
+
+
+def report_lines(scene: Shear, attrs: dict) -> list[str]:
+    """A short human report of one run (eta with its error beside Table I and Enskog)."""
+    def pm(k, fmt=".4f"):
+        return f"{attrs[k]:{fmt}} +- {attrs[k + '_error']:{fmt.replace('f', 'f')}}"
+
+    lines = [f"shear: N = {scene.n}, eps = {scene.rate:g}, time {scene.time:g} (averaged "
+             f"{attrs['averaged_time']:g}), dt = {scene.dt:g}, {scene.ensemble} {scene.variant}"]
+    eta = (f"eta = {attrs['eta']:.4g} +- {attrs['eta_error']:.2g}" if scene.rate > 0
+           else "eta: undefined at rate 0")
+    paper = f"; Table I {attrs['paper_eta']:g} (z = {attrs['eta_z']:+.2f})" if "paper_eta" in attrs else ""
+    lines.append(f"{eta}{paper}; Enskog {attrs['enskog_eta']:.3g} at kT = {attrs['kT']:.4f} "
+                 f"({attrs['enskog_eta_paper']:.3g} at kT = 0.375)")
+    for comp in ("xx", "xy", "yy"):
+        s = f"P{comp} V/N = {pm(f'P{comp}_kin')} + {pm(f'P{comp}_pot')}"
+        if f"paper_P{comp}_kin" in attrs:
+            s += f"   (Table I {attrs[f'paper_P{comp}_kin']:.4f} + {attrs[f'paper_P{comp}_pot']:.4f})"
+        lines.append(s)
+    lines.append(f"energy error {attrs['energy_error_max']:.1e} (LAMMPS PE + temp/deform KE + self "
+                 f"terms vs target); multiplier vs shear work <zeta>/<zeta_gauss> - 1 = "
+                 f"{attrs['work_balance']:.1e}; table error {attrs['table_energy_error']:.1e} energy")
+    lines.append(f"run time:"
+                 f" MD {attrs['wall_md']:.1f} s ({attrs['us_per_step']:.0f} us/step), total "
+                 f"{attrs['wall_total']:.1f} s")
+    return lines
+
+
+# ------------------------------------------------------------------------------------------------
+# Table I
+
+
+def table_rows(scenes_and_attrs) -> list[dict]:
+    rows = []
+    for scene, a in scenes_and_attrs:
+        row = {"eps": scene.rate, "time": scene.time, "averaged_time": a["averaged_time"],
+               "wall_md_s": a["wall_md"], "kT": a["kT"], "kT_error": a["kT_error"],
+               "eta": a["eta"], "eta_error": a["eta_error"]}
+        for key in ("Pxx_kin", "Pxx_pot", "Pxy_kin", "Pxy_pot", "Pyy_kin", "Pyy_pot"):
+            row[key], row[f"{key}_error"] = a[key], a[f"{key}_error"]
+        p = table_i_row(scene.rate)
+        if p is not None:
+            row["paper_tau"] = p["tau"]
+            for key in ("eta", "Pxx_kin", "Pxx_pot", "Pxy_kin", "Pxy_pot", "Pyy_kin", "Pyy_pot"):
+                row[f"paper_{key}"] = p[key]
+                row[f"{key}_z"] = a.get(f"{key}_z", math.nan)
+        rows.append(row)
+    return rows
+
+
+def format_table(rows: list[dict]) -> str:
+    """Markdown table in the shape of Table I: ours (with 1-sigma block errors) beside the paper."""
+    def pm(v, e, d=4):
+        return f"{v:.{d}f}±{e:.{d}f}"
+
+    head = ("| tau (ours / paper) | eps | eta ours | eta paper | z | PxxV/N ours kin+pot | paper |"
+            " PxyV/N ours kin+pot | paper | PyyV/N ours kin+pot | paper | kT | wall MD (s) |")
+    lines = [head, "|" + "---|" * 13]
+    for r in rows:
+        p = "paper_eta" in r
+
+        def paper(k):
+            return f"{r[f'paper_{k}_kin']:.4f}+{r[f'paper_{k}_pot']:.4f}" if p else "-"
+
+        eta_d = 3 if r["eta"] < 10 else 1
+        lines.append(
+            f"| {r['time']:g} / {r.get('paper_tau', '-')} | {r['eps']:g} | "
+            f"{pm(r['eta'], r['eta_error'], eta_d)} | {r.get('paper_eta', '-')} | "
+            f"{r.get('eta_z', math.nan):+.2f} | "
+            f"{pm(r['Pxx_kin'], r['Pxx_kin_error'])}+{pm(r['Pxx_pot'], r['Pxx_pot_error'])} | "
+            f"{paper('Pxx')} | "
+            f"{pm(r['Pxy_kin'], r['Pxy_kin_error'])}+{pm(r['Pxy_pot'], r['Pxy_pot_error'])} | "
+            f"{paper('Pxy')} | "
+            f"{pm(r['Pyy_kin'], r['Pyy_kin_error'])}+{pm(r['Pyy_pot'], r['Pyy_pot_error'])} | "
+            f"{paper('Pyy')} | {r['kT']:.4f} | {r['wall_md_s']:.0f} |")
+    return "\n".join(lines)
+
+
+def write_table(rows: list[dict], path_stem) -> tuple[Path, Path]:
+    """Write ``<stem>.csv`` (every number) and ``<stem>.md`` (:func:`format_table`)."""
+    stem = Path(path_stem)
+    keys = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    csv_path, md_path = stem.with_suffix(".csv"), stem.with_suffix(".md")
+    with open(csv_path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        for r in rows:
+            w.writerow(r)
+    md_path.write_text(format_table(rows) + "\n")
+    return csv_path, md_path
+
+
+#: default shear run lengths for the table (time units): those of the validation
+#: (analysis/table1_results.md), which give eta to 0.5-1 % (1 sigma) in 1-8 minutes of one core
+DEFAULT_TIMES = {0.1: 400.0, 0.05: 800.0, 0.02: 1600.0, 0.01: 3000.0}
+
+
+def default_time(rate: float) -> float:
+    """A run length for ``rate``: :data:`DEFAULT_TIMES`, else 30 / rate (the transient lasts about
+    10 strain units), at least 400 and at most 20000; 1000 at rate 0."""
+    for r, t in DEFAULT_TIMES.items():
+        if math.isclose(r, rate, rel_tol=1e-9):
+            return t
+    return 1000.0 if rate == 0 else float(min(20000.0, max(400.0, 30.0 / rate)))
+
+
+def shear_table(rates=TABLE_RATES, *, times=None, out=None, force: bool = False,
+                base: Shear | None = None, verbose: bool = False, command_line: str = "",
+                echo=print) -> tuple[list[dict], Path]:
+    """Run the shear at each rate, print the table in the shape of Table I, store it.
+
+    Parameters
+    ----------
+    rates : sequence of float
+    times : float, sequence of float or None
+        Run lengths (one for all, one per rate, or :func:`default_time`).
+    out : path, optional
+        Directory; each run goes to ``out/eps-<rate>/``, the table to ``out/table1.csv`` and
+        ``out/table1.md`` (default a new ``runs/shear-table-NNN``).
+    base : Shear, optional
+        The other parameters (side, dt, seed, energy, ...).
+    """
+    from .runs import new_run_dir
+
+    rates = [float(r) for r in rates]
+    if not rates:
+        raise ParameterError("rates", "at least one rate", rates)
+    if times is None:
+        times = [default_time(r) for r in rates]
+    elif np.ndim(times) == 0:
+        times = [float(times)] * len(rates)
+    if len(times) != len(rates):
+        raise ParameterError("time", f"one run length or one per rate ({len(rates)})", times)
+    base = base or Shear()
+    scenes = [replace(base, rate=r, time=t) for r, t in zip(rates, times)]  # validates all first
+    root = new_run_dir(out, force, "shear-table")
+    done = []
+    for sc in scenes:
+        rep = shear(sc, root / f"eps-{sc.rate:g}", force=force, verbose=verbose,
+                    command_line=command_line)
+        for line in report_lines(sc, rep.attrs):
+            echo(line)
+        done.append((sc, rep.attrs))
+    rows = table_rows(done)
+    write_table(rows, root / "table1")
+    echo(format_table(rows))
+    return rows, root
+
+
+# ------------------------------------------------------------------------------------------------
+# command line
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+
+
+def _integer(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+
+
+def add_shear_parser(subparsers) -> argparse.ArgumentParser:
+    """Add ``pyspam shear`` to an ``argparse`` subparsers object; return the new parser."""
+    p = subparsers.add_parser(
+        "shear", help="shear viscosity by isoenergetic homogeneous shear (Table I)",
+        description="Isoenergetic SLLOD shear of the Lucy fluid (Hoover and Posch, Sec. IV, "
+        "Table I): N = side^2 particles at rho0/4, Lees-Edwards images, the total energy held "
+        "constant; eta = -Pxy/eps from the last half; results in DIR/results.h5.")
+    p.add_argument("--rate", type=_number, default=None, metavar="EPS",
+                   help="shear rate du_x/dy (>= 0; required unless --table)")
+    p.add_argument("--time", type=_number, default=None, metavar="T",
+                   help="shear run length (default: by rate: 400 at 0.1 ... 3000 at 0.01, else "
+                   "30/EPS)")
+    p.add_argument("--dt", type=_number, default=0.005, help="time step (default 0.005)")
+    p.add_argument("--side", type=_integer, default=32, help="N = side^2, box 2 side (default 32)")
+    p.add_argument("--seed", type=_integer, default=1, help="seed of the start velocities")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="run directory (default a new runs/shear-eps<EPS>-NNN)")
+    p.add_argument("--force", action="store_true", help="overwrite the outputs of a previous run")
+    p.add_argument("--table", action="store_true",
+                   help="run several rates and print a table in the shape of Table I")
+    p.add_argument("--rates", type=_number, nargs="+", default=None, metavar="EPS",
+                   help=f"rates for --table (default {' '.join(f'{r:g}' for r in TABLE_RATES)})")
+    p.add_argument("--dump", action="store_true",
+                   help="also write a trajectory dump (every sample, 1 time unit)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def run_shear_command(args, command_line: str = "") -> int:
+    """Run ``pyspam shear`` from parsed arguments; raise ParameterError/PyspamError on bad input."""
+    if args.table:
+        if args.rate is not None:
+            raise ParameterError("rate", "not given with --table (use --rates)", args.rate)
+        rates = args.rates if args.rates else list(TABLE_RATES)
+        for r in rates:
+            _check_nonnegative("rates", r)
+        base = Shear(dt=args.dt, side=args.side, seed=args.seed)
+        shear_table(rates, times=args.time, out=args.out, force=args.force, base=base,
+                    verbose=not args.quiet, command_line=command_line)
+        return 0
+    if args.rates is not None:
+        raise ParameterError("rates", "given only with --table", args.rates)
+    if args.rate is None:
+        raise ParameterError("rate", "given (--rate EPS, a finite number >= 0) unless --table",
+                             None)
+    rate = _check_nonnegative("rate", args.rate)
+    scene = Shear(rate=rate, time=default_time(rate) if args.time is None else args.time,
+                  dt=args.dt, side=args.side, seed=args.seed)
+    rep = shear(scene, args.out, force=args.force, dump=args.dump, verbose=not args.quiet,
+                command_line=command_line)
+    print(f"run directory: {rep.run_dir}")
+    for line in report_lines(scene, rep.attrs):
+        print(line)
+    return 0
