@@ -78,6 +78,17 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--resume", default=None, metavar="DIR",
                    help="continue an interrupted run from its last checkpoint (its parameters "
                    "come from DIR/run.json; give no other run options)")
+    e.add_argument("--np", type=_integer, default=1, metavar="K", dest="nprocs",
+                   help="run the MD over K MPI ranks (mpiexec, LAMMPS's domain decomposition; "
+                   "default 1, in-process)")
+    e.add_argument("--threads", type=_integer, default=1, metavar="T",
+                   help="OpenMP threads per rank (LAMMPS's /omp styles; default 1)")
+    e.add_argument("--balance", default=None, metavar="none|static|dynamic",
+                   help="load balance of the ranks: recursive bisection once (static) or also "
+                   "every 100 steps (dynamic, the default with --np > 1), or LAMMPS's default "
+                   "grid (none)")
+    e.add_argument("--oversubscribe", action="store_true",
+                   help="allow more ranks x threads than this machine's cores")
     e.add_argument("--quiet", action="store_true", help="no progress bars")
 
     a = sub.add_parser("analyze", help="analyse a LAMMPS text dump (id, x, y, z, vx, vy, vz)",
@@ -114,14 +125,28 @@ def build_parser() -> argparse.ArgumentParser:
     bs.add_argument("--quick", action="store_true", help="small versions (about 10 s)")
     bs.add_argument("--out", required=True, metavar="DIR", help="directory for the report")
     from .accuracy import add_accuracy_parser
+    from .shear import add_shear_parser
 
     add_accuracy_parser(bsub)
+    add_shear_parser(sub)
     return p
 
 
-def _flag(name: str) -> str:
-    return "--" + name.replace("_", "-") if name in {
-        "side", "h", "dt", "t-end", "frames", "seed", "grid", "tau", "engine", "integrator", "pair", "energy", "reversal", "backend", "workers", "cell"} else name
+def _option_names(parser: argparse.ArgumentParser) -> set[str]:
+    """Every option name of the parser and its subcommands, without the leading dashes."""
+    names = set()
+    for action in parser._actions:
+        names.update(o.lstrip("-") for o in action.option_strings)
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                names |= _option_names(sub)
+    return names
+
+
+def _flag(name: str, options: set[str]) -> str:
+    """A parameter's name as the user typed it: ``t_end`` -> ``--t-end`` where that is an option."""
+    flag = name.replace("_", "-")
+    return f"--{flag}" if flag in options else name
 
 
 def _run(args, command_line: str, argv) -> int:
@@ -130,6 +155,10 @@ def _run(args, command_line: str, argv) -> int:
     from .runs import analyze, error_report, expand, resume, summary_table
     from .scenes import FreeExpansion
 
+    if args.command == "shear":
+        from .shear import run_shear_command
+
+        return run_shear_command(args, command_line)
     if args.command == "bench" and args.study == "accuracy":
         from .accuracy import accuracy_main
 
@@ -166,7 +195,9 @@ def _run(args, command_line: str, argv) -> int:
                               frames=args.frames, seed=args.seed, grid=args.grid,
                               energy=args.energy, cell=args.cell)
         report = expand(scene, args.out, engine=args.engine, integrator=args.integrator,
-                        pair=args.pair, reversal=args.reversal,
+                        pair=args.pair, reversal=args.reversal, nprocs=args.nprocs,
+                        threads=args.threads, balance=args.balance,
+                        oversubscribe=args.oversubscribe,
                         force=args.force, verbose=not args.quiet, command_line=command_line)
         print(f"run directory: {report.run_dir}  ({report.attrs['method']}, N = {scene.n}, "
               f"h = {scene.h:g}, dt = {scene.dt:g}, {scene.steps} steps, tau = {scene.tau:g})")
@@ -193,7 +224,8 @@ def main(argv=None) -> int:
     try:
         return _run(args, command_line, argv)
     except ParameterError as exc:
-        print(f"{prog}: {_flag(exc.name)} must be {exc.allowed}, got {exc.got!r}", file=sys.stderr)
+        print(f"{prog}: {_flag(exc.name, _option_names(parser))} must be {exc.allowed}, "
+              f"got {exc.got!r}", file=sys.stderr)
         return exc.exit_status
     except LammpsError as exc:
         run_dir = getattr(exc, "run_dir", None)

@@ -9,6 +9,15 @@ ever reaches LAMMPS's command parser.
 
 The PyPI ``lammps`` wheel links to ``libmpi.so.12`` from the ``mpich`` wheel but cannot find it on
 its own; :func:`load_lammps` loads it first (see NOTES).
+
+Parallel runs: ``threads`` > 1 switches on LAMMPS's OpenMP styles (``package omp``, ``suffix omp``)
+in-process. When Python itself runs under ``mpiexec`` (``pyspam expand --np K`` starts
+:mod:`pyspam.mpi_worker` that way), every rank runs :func:`run_free_expansion` with the same
+arguments and LAMMPS decomposes the box among them; rank 0 alone writes the Python-side files
+(``in.lammps``, ``checkpoint.json``, the data and table files, the dump's final name), the commands
+it alone can build reach the other ranks through LAMMPS's own ``include`` (read on rank 0 and
+broadcast), and every collective call (thermo, gathers, variables) is made by all ranks in the same
+order.
 """
 
 from __future__ import annotations
@@ -46,6 +55,16 @@ CHECKPOINT_RESTARTS = ("checkpoint-a.restart", "checkpoint-b.restart")
 _WORD = re.compile(r"[A-Za-z][A-Za-z0-9_.\-]*\Z")
 
 _lammps_class = None
+_world = (0, 1)
+
+#: how LAMMPS divides the box among MPI ranks: its default brick grid ("none"), recursive coordinate
+#: bisection once at the start ("static"), or at the start and every BALANCE_EVERY steps ("dynamic")
+BALANCE = ("none", "static", "dynamic")
+BALANCE_EVERY = 100
+#: dynamic rebalancing happens when max/mean atoms per rank exceeds this
+BALANCE_THRESHOLD = 1.05
+#: under MPI, rank 0 writes the commands only it can build here; every rank then ``include``s it
+SHARED_INPUT = "shared_commands.in"
 
 
 def load_lammps():
@@ -57,7 +76,7 @@ def load_lammps():
         If the ``lammps`` module or ``libmpi.so.12`` cannot be found or loaded; the message says
         what is missing and how to install it.
     """
-    global _lammps_class
+    global _lammps_class, _world
     if _lammps_class is not None:
         return _lammps_class
     libmpi = None
@@ -68,6 +87,11 @@ def load_lammps():
                 break
     except importlib.metadata.PackageNotFoundError:
         pass
+    # OpenMP threads (--threads) that sleep rather than spin while waiting: on a machine whose
+    # cores are shared, spinning threads lose their core and every step waits (measured in
+    # benchmarks/RESULTS.md); libgomp reads this once, when the LAMMPS library loads it below.
+    # No effect on runs without the /omp styles; OMP_WAIT_POLICY=active in the environment wins.
+    os.environ.setdefault("OMP_WAIT_POLICY", "passive")
     if libmpi is not None:
         try:
             ctypes.CDLL(str(libmpi), mode=ctypes.RTLD_GLOBAL)
@@ -81,12 +105,38 @@ def load_lammps():
         ) from None
     try:  # a throw-away instance proves the shared library loads
         probe = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+        _world = (int(probe.extract_setting("world_rank")), int(probe.extract_setting("world_size")))
         probe.close()
     except OSError as exc:
         hint = "" if libmpi else " (the mpich wheel is not installed: pip install 'lammps[mpi]')"
         raise SetupError(f"LAMMPS cannot start: {exc}{hint}") from None
     _lammps_class = lammps
     return lammps
+
+
+def mpi_world() -> tuple[int, int]:
+    """``(rank, size)`` of this process in LAMMPS's MPI world: ``(0, 1)`` unless Python itself runs
+    under ``mpiexec``, where the ranks together run one decomposed simulation."""
+    load_lammps()
+    return _world
+
+
+def omp_commands(threads: int) -> list[str]:
+    """The commands that give LAMMPS ``threads`` OpenMP threads per rank (none for 1 thread)."""
+    return fill_template("omp", {"threads": int(threads)}) if int(threads) > 1 else []
+
+
+def balance_commands(balance: str) -> list[str]:
+    """The load-balancing commands of ``balance`` (one of :data:`BALANCE`; none for ``"none"``)."""
+    if balance not in BALANCE:
+        raise ParameterError("balance", f"one of {', '.join(BALANCE)}", balance)
+    if balance == "none":
+        return []
+    lines = fill_template("balance", {"threshold": 1.0})
+    if balance == "dynamic":
+        lines += fill_template("balance_dynamic", {"every": BALANCE_EVERY,
+                                                   "threshold": BALANCE_THRESHOLD})
+    return lines
 
 
 def lammps_version() -> str:
@@ -155,7 +205,10 @@ class LammpsSession:
         lammps = load_lammps()
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self._stack.enter_context(_working_directory(self.run_dir))
-        self._input = self._stack.enter_context(open(INPUT_FILE, "a" if self.append else "w"))
+        self.rank, self.nprocs = mpi_world()
+        # in.lammps is Python's record of the commands: under MPI rank 0 alone writes it
+        self._input = self._stack.enter_context(
+            open(INPUT_FILE if self.rank == 0 else os.devnull, "a" if self.append else "w"))
         if self.append:  # a resumed run continues the log rather than replacing it
             self.lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
             self.lmp.command(f"log {LOG_FILE} append")
@@ -181,21 +234,57 @@ class LammpsSession:
         self._input.flush()
         if not line.strip() or line.lstrip().startswith("#"):
             return
+        self._run(line)
+
+    def _run(self, line: str) -> None:
         try:
             self.lmp.command(line)
         except Exception as exc:  # LAMMPS raises a plain Exception("ERROR ...")
-            msg = " ".join(str(exc).split())
-            raise LammpsError(f"LAMMPS error: {msg}") from None
+            msg = " ".join(str(getattr(exc, "message", exc)).split())
+            err = LammpsError(f"LAMMPS error: {msg}")
+            # an error on one rank only (LAMMPS's error->one): the other ranks cannot go on
+            err.mpi_abort = type(exc).__name__ == "MPIAbortException"
+            raise err from None
 
     def commands(self, lines) -> None:
         for line in lines:
             self.command(line)
 
+    def shared_commands(self, lines) -> None:
+        """Run commands that only rank 0 could build (from files it alone wrote); serially the
+        same as :meth:`commands`. Under MPI, rank 0 records them in ``in.lammps`` and writes them
+        to :data:`SHARED_INPUT`, and every rank ``include``s that file: LAMMPS reads it on rank 0
+        and broadcasts each line, so the other ranks' ``lines`` are ignored."""
+        if self.nprocs == 1:
+            return self.commands(lines)
+        shared = Path(SHARED_INPUT)
+        if self.rank == 0:
+            self._input.write("".join(line + "\n" for line in lines))
+            self._input.flush()
+            shared.write_text("".join(line + "\n" for line in lines))
+        try:
+            self._run(f"include {SHARED_INPUT}")
+        finally:
+            if self.rank == 0:
+                shared.unlink(missing_ok=True)
+
+    def atoms_per_rank(self) -> list[int]:
+        """Atoms each MPI rank owns now (a collective; needs the ``owner`` compute of ``mpi.in``)."""
+        owner = np.ctypeslib.as_array(self.lmp.gather("c_owner", 1, 1))
+        return np.bincount(owner.astype(np.int64), minlength=self.nprocs).tolist()
+
     def thermo(self, keyword: str) -> float:
         return float(self.lmp.get_thermo(keyword))
 
     def atoms_by_id(self, name: str, ncols: int = 2) -> np.ndarray:
-        """Per-atom array ``name`` (``"x"``, ``"v"``), local atoms ordered by id, float64 copy."""
+        """Per-atom array ``name`` (``"x"``, ``"v"``), local atoms ordered by id, float64 copy.
+
+        Under MPI every atom, gathered from all ranks in id order (a collective: all ranks call it).
+        """
+        if self.nprocs > 1:
+            n = self.lmp.get_natoms()
+            data = np.ctypeslib.as_array(self.lmp.gather_atoms(name, 1, 3)).reshape(n, 3)
+            return np.array(data[:, :ncols], dtype=np.float64)
         n = self.lmp.extract_setting("nlocal")
         ids = np.array(self.lmp.numpy.extract_atom("id")[:n], dtype=np.int64)
         data = np.array(self.lmp.numpy.extract_atom(name)[:n, :ncols], dtype=np.float64)
@@ -309,7 +398,9 @@ def _explain(exc: LammpsError, dt: float, h: float, rho_max: float, v_max: float
                 f"{stable_dt(h, rho_max, v_max):.3g}; try --dt {suggested_dt(h, rho_max, v_max):g}")
     else:
         return exc
-    return LammpsError(f"{msg}; {hint}")
+    out = LammpsError(f"{msg}; {hint}")
+    out.mpi_abort = getattr(exc, "mpi_abort", False)
+    return out
 
 
 def finalize_dump(run_dir, n_atoms: int, keep_frames: int | None = None) -> int:
@@ -343,7 +434,8 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
                        dump_every: int, frames: int, skin: float = 1.0, progress=None,
                        energy_threshold: float | None = None, rho_max: float = 1.0,
                        v_max: float | None = None, resume: bool = False,
-                       stop=None, tilt: float = 0.0) -> MDResult:
+                       stop=None, tilt: float = 0.0, threads: int = 1,
+                       balance: str = "none") -> MDResult:
     """Run the Lucy MD with velocity Verlet and dump ``frames`` frames, ``dump_every`` steps apart.
 
     Each frame interval is one LAMMPS ``run`` (with its set-up), followed by a checkpoint (a
@@ -386,7 +478,15 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
     stop : pyspam.interrupt.StopRequest, optional
         If a signal arrives, LAMMPS is told to stop (its soft timeout) and
         :class:`~pyspam.errors.Interrupted` is raised at the end of that chunk; the dump keeps
-        the frames completed and the checkpoint the last of them.
+        the frames completed and the checkpoint the last of them. Under MPI every rank's signal
+        handler raises its own ``stop_request`` and a ``fix halt`` on the maximum over the ranks
+        (``mpi.in``, checked every few steps) stops all ranks at the same step.
+    threads : int
+        OpenMP threads per rank (LAMMPS's ``/omp`` styles); 1 runs the plain styles.
+    balance : str
+        Load balancing under MPI, one of :data:`BALANCE` (``balance.in``, ``balance_dynamic.in``).
+
+    Serially (one rank, one thread) the commands are exactly those of a run without these options.
     """
     from .errors import InstabilityError, Interrupted
     from .stability import ENERGY_THRESHOLD, instability_message
@@ -400,17 +500,19 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
     e_self = 0.5 * n * table.m * table.D**2 * table.kernel.w0
     t0 = time.perf_counter()
     ckpt_file = run_dir / CHECKPOINT_FILE
+    rank0 = mpi_world()[0] == 0  # under MPI, rank 0 alone touches the files
     if resume:
         ckpt = json.loads(ckpt_file.read_text())
         first = ckpt["frame"] + 1
         rec = {k: list(ckpt[k]) for k in ("step", "pe", "ke", "press")}
         wall_md = float(ckpt["wall_md"])
-        if (run_dir / DUMP_FILE).exists():
+        if rank0:
+            if (run_dir / DUMP_FILE).exists():
+                os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
+            # keep the frames up to the checkpoint's; the resumed dump starts after it (delay)
+            finalize_dump(run_dir, n, keep_frames=ckpt["frame"] + 1)
             os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
-        # keep the frames up to the checkpoint's; the resumed dump starts after it (delay)
-        finalize_dump(run_dir, n, keep_frames=ckpt["frame"] + 1)
-        os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
-        table.prepare(run_dir)
+            table.prepare(run_dir)
         lines = (["# --- resumed from the checkpoint at step %d ---" % ckpt["checkpoint_step"]]
                  + fill_template("resume", {"restart_file": ckpt["restart_file"]})
                  + fill_template(table.template, table.template_values()))
@@ -418,21 +520,42 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
         first, ckpt = 0, None
         rec = {k: [] for k in ("step", "pe", "ke", "press")}
         wall_md = 0.0
-        lines = setup_commands(run_dir, x, v, box_lo, box_hi, table, tilt)
+        lines = setup_commands(run_dir, x, v, box_lo, box_hi, table, tilt) if rank0 else []
+    at = 1 if resume else 0  # OpenMP first (after the resume note): suffix before the styles
+    lines[at:at] = omp_commands(threads)
     lines += fill_template("free_expansion", {"skin": skin, "dt": dt, "dump_every": dump_every,
                                               "dump_file": DUMP_PART,
                                               "append": "yes" if resume else "no",
                                               "dump_delay": ckpt["checkpoint_step"] + 1
                                               if resume else 0})
+    lines += balance_commands(balance)
     on_signal = None
+    extra = {"np": 1, "threads": int(threads), "balance": balance}
     with LammpsSession(run_dir, append=resume) as s:
         version = str(s.lmp.version())
+        collective = s.nprocs > 1  # under MPI: stop every rank at the same step (mpi.in)
+        extra["np"] = s.nprocs
+        if collective:
+            lines += fill_template("mpi", {"check_every": max(1, min(int(dump_every), 10))})
         if stop is not None:
-            on_signal = s.lmp.force_timeout
+            on_signal = ((lambda: s.lmp.set_internal_variable("stop_request", 1.0)) if collective
+                         else s.lmp.force_timeout)
             stop.on_signal(on_signal)
+
+        def stop_requested() -> bool:
+            if collective:  # the largest stop_request over the ranks: the same on every rank
+                return s.lmp.extract_compute("stop_max", 0, 0) > 0.5
+            return stop is not None and stop.requested
+
+        def interrupted(step: int):
+            return Interrupted(f"interrupted by {stop.describe()} at step {step}",
+                               stop.signum or 2, step)
+
         try:
-            s.commands(lines)
-            terr = table.measured_error(run_dir)
+            s.shared_commands(lines)
+            if collective and stop is not None and stop.requested:
+                on_signal()  # the signal came before stop_request existed
+            terr = table.measured_error(run_dir) if rank0 else {}
             e0 = ckpt["e0"] if ckpt else None
             guarded = False
             for frame in range(first, frames):
@@ -448,9 +571,10 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
                     raise _explain(exc, dt, h, rho_max, v_max) from None
                 wall_md += time.perf_counter() - tic
                 step = int(s.lmp.get_thermo("step"))
-                if stop is not None and stop.requested and step != frame * dump_every:
-                    raise Interrupted(f"interrupted by {stop.describe()} at step {step}",
-                                      stop.signum, step)
+                if step != frame * dump_every and stop_requested():
+                    raise interrupted(step)
+                if collective and frame == first:
+                    extra["atoms_per_rank_start"] = s.atoms_per_rank()
                 if frame == 0:
                     e0 = s.thermo("pe") + s.thermo("ke") + e_self
                 elif guarded and (step != frame * dump_every
@@ -470,24 +594,28 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
                 rec["ke"].append(0.5 * table.m * float(np.sum(vel * vel)))
                 restart = CHECKPOINT_RESTARTS[frame % 2]
                 s.command(f"write_restart {restart}")
-                write_json_atomic(ckpt_file, {"frame": frame, "checkpoint_step": step, "restart_file": restart,
-                                        "e0": e0, "wall_md": wall_md, **rec})
+                if rank0:
+                    write_json_atomic(ckpt_file, {"frame": frame, "checkpoint_step": step,
+                                                  "restart_file": restart, "e0": e0,
+                                                  "wall_md": wall_md, **rec})
                 if progress is not None:
                     progress(frame + 1, frames)
-                if stop is not None and stop.requested:
-                    raise Interrupted(f"interrupted by {stop.describe()} at step {step}",
-                                      stop.signum, step)
+                if stop_requested():
+                    raise interrupted(step)
             xf, vf = s.atoms_by_id("x"), s.atoms_by_id("v")
+            if collective:
+                extra["atoms_per_rank_end"] = s.atoms_per_rank()
         finally:
             if on_signal is not None:
                 stop.remove(on_signal)
             s.close_dumps()
-            finalize_dump(run_dir, n)
+            if rank0:
+                finalize_dump(run_dir, n)
     wall_setup = time.perf_counter() - t0 - wall_md
     arrays = {k: np.array(val) for k, val in rec.items()}
     return MDResult(step=arrays["step"], pe=arrays["pe"], ke=arrays["ke"], press=arrays["press"],
                     e_self=e_self, x_final=xf, v_final=vf, table_error=terr, wall_md=wall_md,
-                    wall_setup=wall_setup, lammps_version=version)
+                    wall_setup=wall_setup, lammps_version=version, extra=extra)
 
 
 def lammps_forces(run_dir, x, box_lo, box_hi, pair: TableSpec | LeptonSpec):

@@ -119,20 +119,74 @@ def check_engine(engine: str, integrator: str, pair: str = "table") -> None:
                              "evaluates the exact kernel)", pair)
 
 
+def check_parallel(engine: str, nprocs=1, threads=1, balance: str | None = None,
+                   oversubscribe: bool = False) -> tuple[int, int, str]:
+    """Refuse parallel options that cannot run; return ``(nprocs, threads, balance)``.
+
+    ``nprocs`` MPI ranks and ``threads`` OpenMP threads per rank are LAMMPS's (>= 1; 1 with the
+    numpy engine); ``balance`` (:data:`pyspam.lammps_engine.BALANCE`) defaults to ``"dynamic"``
+    for several ranks and must be ``"none"`` for one. More ranks x threads than this machine's
+    cores (``os.cpu_count()``) need ``oversubscribe`` (unless ``PYSPAM_MPIEXEC`` names a launcher
+    that may use other nodes), and several ranks need an MPI launcher and an MPI-enabled LAMMPS.
+    """
+    from .lammps_engine import BALANCE
+    from .mpi_worker import check_mpi, launcher
+
+    nprocs = check_int("np", nprocs, 1)
+    threads = check_int("threads", threads, 1)
+    if balance is None:
+        balance = "dynamic" if nprocs > 1 else "none"
+    if balance not in BALANCE:
+        raise ParameterError("balance", f"one of {', '.join(BALANCE)}", balance)
+    if nprocs == 1 and balance != "none":
+        raise ParameterError("balance", "none with --np 1 (one rank has nothing to balance)",
+                             balance)
+    if engine != "lammps":
+        for name, value in (("np", nprocs), ("threads", threads)):
+            if value != 1:
+                raise ParameterError(name, "1 with --engine numpy (the MPI ranks and OpenMP "
+                                     "threads are LAMMPS's)", value)
+    cores = os.cpu_count() or 1
+    local = nprocs == 1 or launcher()[1]
+    if local and nprocs * threads > cores and not oversubscribe:
+        if nprocs > 1:
+            raise ParameterError("np", f"at most {max(1, cores // threads)} with --threads "
+                                 f"{threads} on this machine ({cores} cores, os.cpu_count()); add "
+                                 "--oversubscribe to run more ranks than cores", nprocs)
+        raise ParameterError("threads", f"at most {cores} on this machine (its cores, "
+                             "os.cpu_count()); add --oversubscribe to run more threads than "
+                             "cores", threads)
+    if nprocs > 1:
+        check_mpi(nprocs)
+    return nprocs, threads, balance
+
+
 def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress, *,
-               resume: bool = False, stop=None) -> EngineRun:
+               resume: bool = False, stop=None, nprocs: int = 1, threads: int = 1,
+               balance: str = "none") -> EngineRun:
+    """The LAMMPS engine, in-process (``nprocs`` 1, ``threads`` OpenMP threads) or over
+    ``nprocs`` MPI ranks (:func:`pyspam.mpi_worker.run_mpi`, the same call on every rank)."""
     if pair == "lepton":
         table = LeptonSpec(scene.kernel, m=scene.m, D=scene.D)
         extra = {}
     else:
         table = TableSpec(scene.kernel, m=scene.m, D=scene.D)
         extra = {"table_style": table.style, "table_n": table.n, "table_r_inner": table.r_inner}
-    md = run_free_expansion(run_dir, state.x, state.v, state.box_lo, state.box_hi, table=table,
-                            dt=scene.dt, dump_every=scene.dump_every, frames=scene.frames,
-                            skin=NEIGHBOUR_SKIN, progress=progress, resume=resume, stop=stop,
-                            tilt=state.tilt)
+    kwargs = dict(dt=scene.dt, dump_every=scene.dump_every, frames=scene.frames,
+                  skin=NEIGHBOUR_SKIN, resume=resume, tilt=float(state.tilt), threads=threads,
+                  balance=balance)
+    if nprocs > 1:
+        from .mpi_worker import run_mpi
+
+        md = run_mpi(run_dir, state.x, state.v, state.box_lo, state.box_hi, table=table,
+                     nprocs=nprocs, progress=progress, stop=stop, **kwargs)
+    else:
+        md = run_free_expansion(run_dir, state.x, state.v, state.box_lo, state.box_hi,
+                                table=table, progress=progress, stop=stop, **kwargs)
     info = {"engine": "lammps", "integrator": "verlet", "pair_style": table.pair_style,
-            "method": f"lammps-verlet-{table.name}", **extra, **md.table_error}
+            "method": f"lammps-verlet-{table.name}", **extra, **md.table_error,
+            **{k: val for k, val in md.extra.items()
+               if k.startswith(("atoms_per_rank", "peak_rss"))}}
     return EngineRun(md.step, md.E_total, md.x_final, md.v_final, md.wall_md, md.wall_setup, info)
 
 
@@ -229,7 +283,8 @@ def _partial_results(run_dir: Path, scene: FreeExpansion, base_attrs: dict, reas
 
 def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator: str = "verlet",
            pair: str = "table", reversal: int = 0, force: bool = False, verbose: bool = False,
-           command_line: str = "", resume: bool = False) -> RunReport:
+           command_line: str = "", resume: bool = False, nprocs: int = 1, threads: int = 1,
+           balance: str | None = None, oversubscribe: bool = False) -> RunReport:
     """Run the free expansion, analyse its dump, write ``results.h5`` and ``entropy.png``.
 
     ``engine`` is ``"lammps"`` (the Lucy pair potential, velocity Verlet) or ``"numpy"`` (the SPAM
@@ -243,11 +298,20 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     (LAMMPS errors and instabilities keep their frames the same way). ``resume=True`` (see
     :func:`resume`) continues ``out`` from its last checkpoint and gives the same results as an
     uninterrupted run, bit for bit (serial, same machine).
+
+    ``nprocs``, ``threads``, ``balance``, ``oversubscribe``: LAMMPS over MPI ranks and OpenMP
+    threads (:func:`check_parallel`); recorded as the attributes ``np``, ``threads``, ``balance``.
+    With several ranks a signal stops every rank at the same step (within 10 steps) and a resumed
+    run continues from the checkpoint, agreeing with an uninterrupted one to round-off amplified
+    by chaos, not bit for bit (the ranks' summation order changes at a restart).
     """
     from .errors import InstabilityError, Interrupted, PyspamError
     from .interrupt import StopRequest
 
     check_engine(engine, integrator, pair)
+    nprocs, threads, balance = check_parallel(engine, nprocs, threads, balance, oversubscribe)
+    parallel = {"nprocs": nprocs, "threads": threads, "balance": balance,
+                "oversubscribe": bool(oversubscribe)}
     if engine != "lammps" and scene.cell != "square":
         raise ParameterError("cell", "square with --engine numpy (its neighbour search and dump "
                              "are orthorhombic; the hexagonal cell runs in LAMMPS)", scene.cell)
@@ -260,9 +324,11 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     options = {"engine": engine, "integrator": integrator, "pair": pair, "reversal": reversal}
     if not resume:
         write_json_atomic(run_dir / RUN_FILE, {"scene": scene.arguments(), "options": options,
+                                               "parallel": parallel,
                                                "command_line": command_line})
         (run_dir / RESULTS_FILE).unlink(missing_ok=True)  # --force: no stale results remain
-    base_attrs = {**scene.parameters(), **options, "command_line": command_line, **versions()}
+    base_attrs = {**scene.parameters(), **options, "np": nprocs, "threads": threads,
+                  "balance": balance, "command_line": command_line, **versions()}
     bar = None
     if verbose:
         from MDAnalysis.lib.log import ProgressBar
@@ -272,7 +338,8 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     try:
         with StopRequest() as stop:
             if engine == "lammps":
-                md = run_lammps(scene, run_dir, state, pair, progress, resume=resume, stop=stop)
+                md = run_lammps(scene, run_dir, state, pair, progress, resume=resume, stop=stop,
+                                nprocs=nprocs, threads=threads, balance=balance)
             else:
                 md = run_numpy(scene, run_dir, state, integrator, progress, resume=resume,
                                stop=stop)
@@ -349,7 +416,8 @@ def resume(run_dir, *, verbose: bool = False, command_line: str = "") -> RunRepo
         if read_results(run_dir / RESULTS_FILE)[0].get("complete"):
             raise OutputExistsError(f"resume: the run in {str(run_dir)!r} is already complete")
     scene = FreeExpansion.from_arguments(data["scene"])
-    return expand(scene, run_dir, **opts, verbose=verbose, resume=True,
+    return expand(scene, run_dir, **opts, **data.get("parallel", {}), verbose=verbose,
+                  resume=True,
                   command_line=data.get("command_line", "") + (f" (resumed: {command_line})"
                                                               if command_line else ""))
 
