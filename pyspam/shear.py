@@ -924,18 +924,7 @@ def shear_table(rates=TABLE_RATES, *, times=None, out=None, force: bool = False,
 # command line
 
 
-def _number(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-
-
-def _integer(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+from .cli import _integer, _number  # noqa: E402  (the command line's own argument types)
 
 
 def add_shear_parser(subparsers) -> argparse.ArgumentParser:
