@@ -246,6 +246,7 @@ def grid_entropy(fields: dict, n: int, m: float = 1.0, D: float = 1.0) -> float:
     rg = rho[full]
     v_mean = fields["rho_v"][full] / rg[:, None]
     var = fields["rho_v2"][full] / rg - np.einsum("ij,ij->i", v_mean, v_mean)
+    np.maximum(var, 0.0, out=var)  # a variance; round-off makes it -1e-16 at nearly empty points
     e = D**2 * rg / (2.0 * m)
     return float(np.sum(rg * np.log((e + 0.5 * var) / rg)) * fields["dA"] / (n * m))
 
@@ -275,7 +276,7 @@ def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, D: float = 1.0,
     f = particle_fields(x, v, box, kernel, m, tilt)
     rho = f["rho"]
     e = D**2 * rho / (2.0 * m)
-    var = f["v2_mean"] - np.einsum("ij,ij->i", f["v_mean"], f["v_mean"])
+    var = np.maximum(f["v2_mean"] - np.einsum("ij,ij->i", f["v_mean"], f["v_mean"]), 0.0)
     K_lab = 0.5 * m * float(np.sum(f["v2"]))
     out = {
         "S_lab": float(np.mean(np.log((e + 0.5 * f["v2"]) / rho))),

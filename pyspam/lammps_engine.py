@@ -32,6 +32,7 @@ import numbers
 import os
 import re
 import string
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -105,7 +106,8 @@ def load_lammps():
         ) from None
     try:  # a throw-away instance proves the shared library loads
         probe = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
-        _world = (int(probe.extract_setting("world_rank")), int(probe.extract_setting("world_size")))
+        _world = (int(probe.extract_setting("world_rank")),
+                  int(probe.extract_setting("world_size")))
         probe.close()
     except OSError as exc:
         hint = "" if libmpi else " (the mpich wheel is not installed: pip install 'lammps[mpi]')"
@@ -269,7 +271,7 @@ class LammpsSession:
                 shared.unlink(missing_ok=True)
 
     def atoms_per_rank(self) -> list[int]:
-        """Atoms each MPI rank owns now (a collective; needs the ``owner`` compute of ``mpi.in``)."""
+        """Atoms each MPI rank owns now (a collective; uses the ``owner`` compute of ``mpi.in``)."""
         owner = np.ctypeslib.as_array(self.lmp.gather("c_owner", 1, 1))
         return np.bincount(owner.astype(np.int64), minlength=self.nprocs).tolist()
 
@@ -537,13 +539,31 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
         extra["np"] = s.nprocs
         if collective:
             lines += fill_template("mpi", {"check_every": max(1, min(int(dump_every), 10))})
+        # Under MPI the signal watcher may touch LAMMPS only while a run is going (defining
+        # variables at the same time corrupts the input being broadcast: seen); between runs the
+        # main thread passes the signal on (sync_stop)
+        running, lock = [False], threading.Lock()
+
+        def sync_stop() -> None:
+            if collective and stop is not None and stop.requested:
+                s.lmp.set_internal_variable("stop_request", 1.0)
+
+        def set_running(flag: bool) -> None:
+            with lock:  # never while the watcher is inside LAMMPS
+                running[0] = flag
+
+        def watcher_stop() -> None:
+            with lock:
+                if running[0]:
+                    sync_stop()
+
         if stop is not None:
-            on_signal = ((lambda: s.lmp.set_internal_variable("stop_request", 1.0)) if collective
-                         else s.lmp.force_timeout)
+            on_signal = watcher_stop if collective else s.lmp.force_timeout
             stop.on_signal(on_signal)
 
         def stop_requested() -> bool:
             if collective:  # the largest stop_request over the ranks: the same on every rank
+                sync_stop()
                 return s.lmp.extract_compute("stop_max", 0, 0) > 0.5
             return stop is not None and stop.requested
 
@@ -553,8 +573,6 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
 
         try:
             s.shared_commands(lines)
-            if collective and stop is not None and stop.requested:
-                on_signal()  # the signal came before stop_request existed
             terr = table.measured_error(run_dir) if rank0 else {}
             e0 = ckpt["e0"] if ckpt else None
             guarded = False
@@ -566,9 +584,13 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
                     guarded = True
                 tic = time.perf_counter()
                 try:
+                    set_running(True)
+                    sync_stop()
                     s.command("run 0" if frame == 0 else f"run {int(dump_every)}")
                 except LammpsError as exc:
                     raise _explain(exc, dt, h, rho_max, v_max) from None
+                finally:
+                    set_running(False)
                 wall_md += time.perf_counter() - tic
                 step = int(s.lmp.get_thermo("step"))
                 if step != frame * dump_every and stop_requested():

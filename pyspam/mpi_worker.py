@@ -22,7 +22,8 @@ Worker side, :func:`main`
 
 The launcher is the ``mpiexec`` next to the Python interpreter (the ``mpich`` wheel puts it in the
 venv's ``bin``), else the one on ``PATH``; ``PYSPAM_MPIEXEC`` names another (for example
-``"mpiexec -f hosts"`` or ``"srun"`` on a cluster; its words are used as given, followed by ``-n K``).
+``"mpiexec -f hosts"`` or ``"srun"`` on a cluster; its words are used as given, followed by
+``-n K``).
 """
 
 from __future__ import annotations
@@ -130,10 +131,12 @@ def _worker_env(threads: int) -> dict:
 def _rebuild(info: dict, stop) -> PyspamError:
     """The parent's exception for a rank's ``mpi_error.<rank>.json``."""
     kind, msg, step = info["type"], info["message"], info.get("step")
+    if stop is not None and stop.requested and kind not in ("InstabilityError", "LammpsError"):
+        # the user's signal (a rank that met it before its handler existed stops with
+        # KeyboardInterrupt): say which signal, and where
+        where = f"at step {step}" if step is not None else "before the MD started"
+        return Interrupted(f"interrupted by {stop.describe()} {where}", stop.signum, step)
     if kind == "Interrupted":
-        if stop is not None and stop.requested:  # say which signal the user sent
-            return Interrupted(f"interrupted by {stop.describe()} at step {step}", stop.signum,
-                               step)
         return Interrupted(msg, info.get("signum") or 2, step)
     if kind == "InstabilityError":
         return InstabilityError(msg, step)

@@ -1,11 +1,13 @@
 """LAMMPS over MPI ranks and OpenMP threads (``pyspam expand --np K --threads T``).
 
 Tolerances. A parallel run sums the same forces in another order, so its trajectory leaves the
-serial one at round-off (1e-16) and the separation grows with the Lyapunov exponent (about 0.8
-per time unit, NOTES). Over these 16-time-unit runs that reaches about 1e-11: LAMMPS's float64
-total energy agrees to 1e-9 relative (measured 1e-13), and the entropies, computed from the dump as
-MDAnalysis reads it (float32), agree to 1e-6 absolute, the dump's own resolution (the analysis of
-the float32 dump matches the in-memory float64 state to 2e-6); measured about 1e-10.
+serial one at round-off (1e-16) and the separation can then grow by chaos (NOTES: 7e-8 after 20
+time units for 100 particles). LAMMPS's float64 total energy must agree to 1e-9 relative, and the
+entropies, computed from the dump as MDAnalysis reads it (float32), to 1e-6 absolute, the dump's
+own resolution (the analysis of the float32 dump matches the in-memory float64 state to 2e-6).
+Measured on this test's run (N = 256, 16 time units): 3e-14 in energy, up to 4e-9 in the
+entropies with 2 ranks, none at all in the float32 dump with 2 threads; over a whole 2-tau run of
+N = 1024 (128 time units): 1e-13 and 8e-10.
 """
 
 import json
