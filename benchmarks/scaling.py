@@ -35,6 +35,7 @@ import os
 import platform
 import re
 import resource
+import shutil
 import statistics
 import subprocess
 import sys
@@ -250,6 +251,8 @@ def main() -> None:
     dump = Path(pipe[0]["run_dir"]) / "trajectory.lammpstrj"
     ks = (2, 3, 4, 8, 16, 32, 64)
     info["brick_imbalance"] = {str(k): v for k, v in brick_imbalance(dump, ks).items()}
+    for p in pipe:  # the pipeline runs' directories (dump, restarts) are not needed any more
+        shutil.rmtree(Path(p["run_dir"]).parent, ignore_errors=True)
     info["machine"]["load_end"] = os.getloadavg()
     Path(args.out).write_text(json.dumps(info, indent=1))
     print_tables(info)
