@@ -158,7 +158,7 @@ def _run(args, command_line: str, argv) -> int:
     if args.command == "shear":
         from .shear import run_shear_command
 
-        return run_shear_command(args, command_line)
+        return run_shear_command(args, command_line, argv)
     if args.command == "bench" and args.study == "accuracy":
         from .accuracy import accuracy_main
 

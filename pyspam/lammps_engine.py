@@ -432,6 +432,18 @@ def finalize_dump(run_dir, n_atoms: int, keep_frames: int | None = None) -> int:
     return kept
 
 
+def reopen_dump(run_dir, n_atoms: int, keep_frames: int) -> int:
+    """Before a resumed run: cut the dump to its first ``keep_frames`` whole frames (those up to
+    the checkpoint) and move it back to ``.part`` for appending; returns the frames kept."""
+    run_dir = Path(run_dir)
+    if (run_dir / DUMP_FILE).exists():
+        os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
+    kept = finalize_dump(run_dir, n_atoms, keep_frames=keep_frames)
+    if (run_dir / DUMP_FILE).exists():
+        os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
+    return kept
+
+
 def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | LeptonSpec, dt: float,
                        dump_every: int, frames: int, skin: float = 1.0, progress=None,
                        energy_threshold: float | None = None, rho_max: float = 1.0,
@@ -509,11 +521,8 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
         rec = {k: list(ckpt[k]) for k in ("step", "pe", "ke", "press")}
         wall_md = float(ckpt["wall_md"])
         if rank0:
-            if (run_dir / DUMP_FILE).exists():
-                os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
             # keep the frames up to the checkpoint's; the resumed dump starts after it (delay)
-            finalize_dump(run_dir, n, keep_frames=ckpt["frame"] + 1)
-            os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
+            reopen_dump(run_dir, n, ckpt["frame"] + 1)
             table.prepare(run_dir)
         lines = (["# --- resumed from the checkpoint at step %d ---" % ckpt["checkpoint_step"]]
                  + fill_template("resume", {"restart_file": ckpt["restart_file"]})

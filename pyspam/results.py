@@ -92,6 +92,15 @@ def write_json_atomic(path, data: dict) -> Path:
     return path
 
 
+def write_npz_atomic(path, **arrays) -> Path:
+    """Write ``arrays`` with :func:`numpy.savez` under a temporary name and rename it into place."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+    return path
+
+
 def read_results(path) -> tuple[dict, dict]:
     """Return ``(attrs, series)`` of a results file as plain dicts of Python values and arrays."""
     with h5py.File(path, "r") as f:

@@ -21,7 +21,7 @@ from .errors import LammpsError, OutputExistsError, ParameterError
 from .kernels import Lucy
 from .lammps_engine import DUMP_FILE, INPUT_FILE, LOG_FILE, run_free_expansion
 from .plots import plot_entropy
-from .results import write_json_atomic, write_results
+from .results import write_json_atomic, write_npz_atomic, write_results
 from .scenes import FreeExpansion, check_int
 from .stability import ENERGY_THRESHOLD
 from .table import LeptonSpec, TableSpec
@@ -198,22 +198,17 @@ def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progr
     """The numpy engine with a checkpoint (``checkpoint.npz``, written atomically) at every frame."""
     from . import numpy_engine
     from .eos import IsomorphicIdealGas
-    from .lammps_engine import DUMP_PART, finalize_dump
+    from .lammps_engine import DUMP_PART, finalize_dump, reopen_dump
 
     ckpt_path = run_dir / NUMPY_CHECKPOINT
     start = None
     if resume:
         with np.load(ckpt_path) as z:
             start = {k: z[k] for k in z.files}
-        if (run_dir / DUMP_FILE).exists():
-            os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
-        finalize_dump(run_dir, scene.n, keep_frames=len(start["frames"]))
-        os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
+        reopen_dump(run_dir, scene.n, len(start["frames"]))
 
     def checkpoint(st, records):
-        tmp = run_dir / f".{NUMPY_CHECKPOINT}.tmp.npz"
-        np.savez(tmp, x=st.x, v=st.v, t=st.t, step=st.step, **records)
-        os.replace(tmp, ckpt_path)
+        write_npz_atomic(ckpt_path, x=st.x, v=st.v, t=st.t, step=st.step, **records)
 
     t0 = time.perf_counter()
     try:

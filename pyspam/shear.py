@@ -51,28 +51,41 @@ the same isoenergetic construction (so the energy stays exactly the target while
 melts), then the streaming profile ``eps (y - ylo)`` is added to the velocities.
 
 Rate 0 is allowed: an equilibrium run (P_xy averages to zero, eta is reported as NaN).
+
+Checkpoints, interruption, resume
+---------------------------------
+The shear is a sequence of LAMMPS runs (:func:`chunk_ends`), each with its own set-up, and after
+each a checkpoint: a restart file, the callback's state (accumulators, samples, image flags, the
+last step's force and positions) and ``checkpoint.json``. A resumed run repeats the same sequence
+from the last checkpoint, so it is bit-identical to an uninterrupted one. Three things make that
+hold: the set-up of a run puts back the held force (its own pair forces would see the next
+step's box, :meth:`GaussianErgostat.hold_force`); chunk ends keep 3 steps from a box flip (a
+restart does not carry a pending flip); a resumed run puts back the positions (``read_restart``
+round-trips a triclinic box's positions through box units).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
+import shlex
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
 
 from . import results as _results
-from .errors import LammpsError, ParameterError
+from .errors import LammpsError, OutputExistsError, ParameterError
 from .eos import IsomorphicIdealGas
 from .kernels import Lucy, check_positive
-from .lammps_engine import (DUMP_FILE, LammpsSession, fill_template, setup_commands)
+from .lammps_engine import LammpsSession, fill_template, setup_commands
 from .numpy_engine import density, wrap_positions
 from .numpy_shear import (ENSEMBLES, VARIANTS, constrained_step_force, gaussian_zeta,
                           reduce_tilt, run_shear, shear_stretch)
-from .results import write_results
+from .results import write_json_atomic, write_npz_atomic, write_results
 from .scenes import check_int
 from .table import TableSpec
 
@@ -81,6 +94,13 @@ MELT_DIR = "melt"
 NEIGHBOUR_SKIN = 1.0
 MAX_SIDE = 256
 FIX_ERGOSTAT = "ergostat"  # the fix external ID in lammps_inputs/shear.in
+DEFAULT_CHUNKS = 20  # checkpoints (and LAMMPS energy checks) per shear run by default
+RUN_FILE = "run.json"  # the parameters of a run, for --resume
+START_FILE = "start.npz"  # the melted fluid start, kept so that a resumed run need not melt again
+CHECKPOINT_FILE = "checkpoint.json"
+#: alternating (restart file, callback state) pairs; checkpoint.json names the last one written
+CHECKPOINT_SETS = (("checkpoint-a.restart", "checkpoint-a.npz"),
+                   ("checkpoint-b.restart", "checkpoint-b.npz"))
 
 #: Table I of the paper: (tau, eps, eta, Pxx_kin, Pxx_pot, Pxy_kin, Pxy_pot, Pyy_kin, Pyy_pot),
 #: pressures times V/N; tau is the total run time, the last half of which was averaged.
@@ -301,6 +321,22 @@ class Shear:
         v *= math.sqrt(k_target / (0.5 * self.m * np.sum(v * v)))
         return x, v
 
+    def arguments(self) -> dict:
+        """The constructor arguments (enough to rebuild the scene: :meth:`from_arguments`)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def from_arguments(cls, args: dict) -> "Shear":
+        return cls(**args)
+
+    def chunks(self, checkpoint_every: float | None = None) -> int:
+        """How many LAMMPS runs the shear is split into: one checkpoint every ``checkpoint_every``
+        time units (> 0; default a twentieth of the run), at least 1 and at most one per step."""
+        if checkpoint_every is None:
+            return min(DEFAULT_CHUNKS, self.steps)
+        every = check_positive("checkpoint-every", checkpoint_every)
+        return max(1, min(self.steps, math.ceil(self.steps * self.dt / every - 1e-9)))
+
     def parameters(self) -> dict:
         return {"scene": "shear", "rate": self.rate, "time": self.time, "dt": self.dt,
                 "side": self.side, "N": self.n, "box_side": self.box_side, "seed": self.seed,
@@ -316,6 +352,13 @@ class Shear:
 # the LAMMPS engine
 
 
+def _plain(value):
+    """A JSON-ready copy of a scalar (None, int or float; numpy scalars included)."""
+    if value is None:
+        return None
+    return int(value) if isinstance(value, (int, np.integer)) else float(value)
+
+
 class GaussianErgostat:
     """The ``fix external`` callback: the Gaussian multiplier of SLLOD, solved exactly every step.
 
@@ -324,7 +367,8 @@ class GaussianErgostat:
     second half kick of ``fix nve`` ends on the constrained velocities (scheme of
     :mod:`pyspam.numpy_shear`), and accumulates the per-step pressure tensor, energies and
     multipliers into samples of ``sample_every`` steps. A repeated call at the same step (the
-    set-up of a continued ``run``) returns the same force.
+    set-up of a continued ``run``) puts back the force held by :meth:`hold_force`, or else
+    returns the same external force. :meth:`state` and :meth:`restore` carry it over a restart.
     """
 
     def __init__(self, lmp, scene: Shear, rate: float, *, ylo: float = 0.0, ly: float | None = None,
@@ -357,6 +401,7 @@ class GaussianErgostat:
         self.image_y = np.zeros(scene.n + 1, dtype=np.int64)  # by atom id
         self.remaps = 0
         self.remap = remap
+        self.held_force = None
 
     def _remap_velocities(self, tag, v, nlocal, first: bool) -> None:
         """Lees-Edwards velocity remap from the y image flags: ``v_x -= k rate Ly`` for an atom
@@ -373,9 +418,54 @@ class GaussianErgostat:
                 self.remaps += int(np.abs(dk[moved]).sum())
         self.image_y[tag] = iy
 
+    #: the scalar part of :meth:`state` (the rest are arrays)
+    STATE_SCALARS = ("last_step", "k_fixed", "count", "calls", "remaps")
+
+    def hold_force(self) -> None:
+        """Keep LAMMPS's total force (pair + this fix) of the last step, by atom id, for the
+        set-up of the next run (call between runs).
+
+        A run's set-up recomputes the pair forces, but with the box of the *next* step (the box
+        runs one step ahead, ``lammps_inputs/shear_box.in``): wrong for the pairs across the
+        tilted boundary. So the set-up call puts back the held force instead, and the chunked
+        run equals one long run (the neighbour list is rebuilt at the set-up, a round-off
+        difference only)."""
+        nlocal = int(self.lmp.extract_setting("nlocal"))
+        ids = np.asarray(self.lmp.numpy.extract_atom("id")[:nlocal]).reshape(-1)
+        held = np.zeros((self.n + 1, 2))
+        held[ids] = self.lmp.numpy.extract_atom("f")[:nlocal, :2]
+        self.held_force = held
+
+    def state(self) -> dict:
+        """Everything a resumed run needs to continue this callback bit for bit (after
+        :meth:`hold_force`): the scalars of :data:`STATE_SCALARS`, the accumulators, the samples
+        so far, the y image flags (by atom id) and the held force."""
+        out = {k: _plain(getattr(self, k)) for k in self.STATE_SCALARS}
+        out.update(held_force=self.held_force, image_y=self.image_y.copy(), acc=self.acc.copy(),
+                   samples=np.array(self.samples).reshape(-1, len(QUANTITIES)),
+                   sample_steps=np.array(self.sample_steps, dtype=np.int64))
+        return out
+
+    def restore(self, state: dict) -> None:
+        """Continue from a :meth:`state`: the next call, the set-up of the resumed run at the
+        checkpoint's step, puts back the held force."""
+        for k in self.STATE_SCALARS:
+            setattr(self, k, state[k])
+        self.image_y = np.array(state["image_y"], dtype=np.int64)
+        self.acc = np.array(state["acc"], dtype=np.float64)
+        self.samples = list(np.asarray(state["samples"], dtype=np.float64))
+        self.sample_steps = [int(k) for k in state["sample_steps"]]
+        self.held_force = np.asarray(state["held_force"], dtype=np.float64)
+
     def __call__(self, caller, step, nlocal, tag, x, fext):
         lmp = self.lmp
-        if step == self.last_step:
+        if step == self.last_step:  # the set-up of a continued run
+            if self.held_force is not None:
+                ids = np.asarray(tag[:nlocal]).reshape(-1)
+                lmp.numpy.extract_atom("f")[:nlocal, :2] = self.held_force[ids]
+                fext[:, :] = 0.0
+                self.held_force = None
+                return
             fext[:, :2] = self.cached
             fext[:, 2] = 0.0
             return
@@ -465,37 +555,99 @@ class ShearRun:
     extra: dict = field(default_factory=dict)
 
 
+def chunk_ends(steps: int, chunks: int, flip_every: float = math.inf) -> np.ndarray:
+    """The last step of each of ``chunks`` nearly equal runs of ``steps`` steps, none of them near
+    a box flip.
+
+    ``fix deform ... flip yes`` decides at the end of a step that the box must flip and flips it
+    during the next one; a restart file does not carry that decision, so a run resumed from such
+    a step would flip one step late. The flips come at the steps ``k`` with
+    ``(k + 1) eps Ly dt`` (the tilt, one step ahead) passing ``(j + 1/2) Lx``: ``flip_every`` is
+    ``Lx / (eps Ly dt)`` steps (inf without shear), and ends within 2 steps of one are moved 3
+    steps earlier."""
+    ends = np.unique(np.linspace(0, steps, min(chunks, steps) + 1).round().astype(np.int64))[1:]
+    if math.isfinite(flip_every):
+        for i, e in enumerate(ends[:-1]):
+            j = math.floor((e + 1) / flip_every - 0.5)  # the flips just before and after e
+            for c in (math.floor((j + 0.5) * flip_every), math.floor((j + 1.5) * flip_every)):
+                if abs(e - c) <= 2:
+                    e = c - 3
+            ends[i] = e
+        ends = np.unique(ends[ends > 0])
+    return ends
+
+
+def _load_checkpoint(run_dir: Path) -> dict:
+    """The last checkpoint of ``run_dir``: ``checkpoint.json`` with the callback's arrays from the
+    state file it names."""
+    ckpt = json.loads((run_dir / CHECKPOINT_FILE).read_text())
+    with np.load(run_dir / ckpt["state_file"]) as z:
+        ckpt["callback"].update({k: z[k] for k in z.files})
+    return ckpt
+
+
 def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, pair,
                 record: bool = True, checkpoints: int = 20, dump_every: int = 0,
-                progress=None, lammps_remap: bool = False) -> ShearRun:
+                progress=None, lammps_remap: bool = False, stop=None, save: bool = False,
+                resume: bool = False) -> ShearRun:
     """One LAMMPS session of the shear template (also the melt, at rate 0).
+
+    The run is split into ``checkpoints`` chunks, each one LAMMPS ``run`` with its own set-up;
+    after each, LAMMPS's own energy and P_xy are read and, with ``save=True``, a checkpoint is
+    written (a restart file, the callback's state in an ``.npz``, then ``checkpoint.json`` naming
+    them; two alternating sets, so a crash while writing leaves the previous one whole).
+    ``resume=True`` continues from ``run_dir``'s checkpoint with the same sequence of chunks, so
+    the result is that of the uninterrupted run bit for bit (``x``, ``v`` then only give N).
+    ``stop`` (:class:`pyspam.interrupt.StopRequest`): a signal makes LAMMPS stop within a step
+    (its soft timeout) and :class:`~pyspam.errors.Interrupted` is raised, carrying the samples
+    so far in ``exc.samples`` (and ``exc.sample_steps``).
 
     ``lammps_remap=True`` leaves the velocity remap to LAMMPS's ``remap v`` (which misses atoms
     wrapped at box flips): only for the study that shows the consequence.
     """
+    from .errors import Interrupted
+    from .lammps_engine import DUMP_PART, finalize_dump, reopen_dump
+
     run_dir = Path(run_dir).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     lo, hi = np.zeros(2), scene.box
     thermo_every = max(1, steps // max(1, checkpoints))
-    lines = setup_commands(run_dir, x, v, lo, hi, pair) + fill_template(
-        "shear", {"skin": NEIGHBOUR_SKIN, "dt": scene.dt, "rate": rate,
-                  "ergostat": FIX_ERGOSTAT, "thermo_every": thermo_every,
-                  "remap": "v" if lammps_remap else "none",
-                  "tilt0": rate * scene.box_side * scene.dt})
+    values = {"skin": NEIGHBOUR_SKIN, "dt": scene.dt, "rate": rate, "ergostat": FIX_ERGOSTAT,
+              "thermo_every": thermo_every, "remap": "v" if lammps_remap else "none"}
     n = scene.n
-    ck_step, ck_e, ck_pxy = [], [], []
-    wall_md = 0.0
-    with LammpsSession(run_dir) as s:
+    ckpt = _load_checkpoint(run_dir) if resume else None
+    if ckpt is None:
+        lines = (setup_commands(run_dir, x, v, lo, hi, pair)
+                 + fill_template("shear_box", {"tilt0": rate * scene.box_side * scene.dt})
+                 + fill_template("shear", values))
+        ck_step, ck_e, ck_pxy, wall_md, done = [], [], [], 0.0, 0
+    else:
+        pair.prepare(run_dir)
+        lines = ([f"# --- resumed from the checkpoint at step {int(ckpt['step'])} ---"]
+                 + fill_template("resume", {"restart_file": ckpt["restart_file"]})
+                 + fill_template(pair.template, pair.template_values())
+                 + fill_template("shear", values))
+        ck_step, ck_e, ck_pxy = ckpt["ck_step"], ckpt["ck_e"], ckpt["ck_pxy"]
+        wall_md, done = float(ckpt["wall_md"]), int(ckpt["step"])
+        if dump_every:  # keep the frames up to the checkpoint's; the rest is written again
+            reopen_dump(run_dir, n, done // dump_every + 1)
+    with LammpsSession(run_dir, append=resume) as s:
         version = str(s.lmp.version())
         s.commands(lines)
         if dump_every:
-            s.command(f"dump trajectory all custom {int(dump_every)} {DUMP_FILE} id x y z vx vy vz")
-            s.command("dump_modify trajectory sort id format float %.17g")
+            s.command(f"dump trajectory all custom {int(dump_every)} {DUMP_PART} id x y z vx vy vz")
+            s.command("dump_modify trajectory sort id format float %.17g"
+                      + (f" append yes delay {done + 1}" if resume else ""))
         terr = pair.measured_error(run_dir)
         blo, bhi = s.lmp.extract_box()[:2]
         cb = GaussianErgostat(s.lmp, scene, rate, ylo=float(blo[1]), ly=float(bhi[1] - blo[1]),
                               record=record, remap=not lammps_remap)
+        if ckpt is not None:
+            cb.restore(ckpt["callback"])
+            nlocal = int(s.lmp.extract_setting("nlocal"))
+            ids = np.asarray(s.lmp.numpy.extract_atom("id")[:nlocal]).reshape(-1)
+            s.lmp.numpy.extract_atom("x")[:nlocal, :2] = ckpt["callback"]["x_by_id"][ids - 1]
         s.lmp.set_fix_external_callback(FIX_ERGOSTAT, cb, None)
 
         def checkpoint():
@@ -508,17 +660,56 @@ def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, p
             ck_e.append(pe + k + scene.e_self)
             ck_pxy.append(float(p[3]) * scene.volume / n)
 
-        chunks = np.unique(np.linspace(0, steps, min(checkpoints, steps) + 1).round().astype(int))
-        done = 0
-        for k, stop in enumerate(chunks[1:]):
-            tic = time.perf_counter()
-            s.command(f"run {int(stop - done)} start 0 stop {int(steps)}"
-                      + ("" if k == 0 else " pre no post no"))
-            wall_md += time.perf_counter() - tic
-            done = int(stop)
-            checkpoint()
-            if progress is not None:
-                progress(done, steps)
+        def save_checkpoint(k: int):
+            restart, state_file = CHECKPOINT_SETS[k % 2]
+            s.command(f"write_restart {restart}")
+            state = cb.state()
+            # read_restart maps a triclinic box's atoms to box units and back (the last bits of x
+            # change): keep the positions this run continues from, put back on resume
+            state["x_by_id"] = s.atoms_by_id("x")
+            arrays = {key: state.pop(key) for key in list(state) if isinstance(state[key],
+                                                                               np.ndarray)}
+            write_npz_atomic(run_dir / state_file, **arrays)
+            write_json_atomic(run_dir / CHECKPOINT_FILE, {
+                "step": done, "restart_file": restart, "state_file": state_file,
+                "callback": state, "wall_md": wall_md, "ck_step": ck_step, "ck_e": ck_e,
+                "ck_pxy": ck_pxy})
+
+        if stop is not None:
+            stop.on_signal(s.lmp.force_timeout)
+        flip_every = (scene.box_side / (rate * scene.box_side * scene.dt)) if rate > 0 else math.inf
+        def interrupted(step: int) -> Interrupted:
+            exc = Interrupted(f"interrupted by {stop.describe()} at step {step}",
+                              stop.signum or 2, step)
+            exc.samples = np.array(cb.samples).reshape(-1, len(QUANTITIES))
+            exc.sample_steps = np.array(cb.sample_steps, dtype=np.int64)
+            return exc
+
+        try:
+            for k, end in enumerate(chunk_ends(steps, checkpoints, flip_every)):
+                if end <= done:
+                    continue
+                if stop is not None and stop.requested:  # (a signal before LAMMPS was told)
+                    raise interrupted(done)
+                tic = time.perf_counter()
+                s.command(f"run {int(end - done)}")
+                wall_md += time.perf_counter() - tic
+                step = int(s.lmp.get_thermo("step"))
+                if step != end:  # the soft timeout of a signal stopped the run
+                    raise interrupted(step)
+                done = step
+                checkpoint()
+                cb.hold_force()
+                if save:
+                    save_checkpoint(k)
+                if progress is not None:
+                    progress(done, steps)
+        finally:
+            if stop is not None:
+                stop.remove(s.lmp.force_timeout)
+            if dump_every:
+                s.close_dumps()
+                finalize_dump(run_dir, n)
         if cb.calls != steps + 1:
             raise LammpsError(f"LAMMPS error: the ergostat callback ran {cb.calls} times for "
                               f"{steps} steps (expected {steps + 1})")
@@ -528,7 +719,7 @@ def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, p
         lx = float(box[1][0] - box[0][0])
         tilt = reduce_tilt(float(box[2]) - rate * (box[1][1] - box[0][1]) * scene.dt, lx)
     wall_setup = time.perf_counter() - t0 - wall_md
-    samples = np.array(cb.samples) if cb.samples else np.zeros((0, len(QUANTITIES)))
+    samples = np.array(cb.samples).reshape(-1, len(QUANTITIES))
     return ShearRun(samples=samples, sample_steps=np.array(cb.sample_steps, dtype=np.int64),
                     checkpoint_step=np.array(ck_step), checkpoint_E_total=np.array(ck_e),
                     checkpoint_Pxy_lammps=np.array(ck_pxy), x_final=xf, v_final=vf,
@@ -547,7 +738,7 @@ class ShearStart:
     info: dict
 
 
-def fluid_start(scene: Shear, run_dir, *, pair=None) -> ShearStart:
+def fluid_start(scene: Shear, run_dir, *, pair=None, stop=None) -> ShearStart:
     """Melt the lattice at constant energy (rate 0, ``t_melt``) in LAMMPS, in ``run_dir/melt``;
     then add the streaming profile ``rate * y`` to the velocities.
 
@@ -562,7 +753,8 @@ def fluid_start(scene: Shear, run_dir, *, pair=None) -> ShearStart:
     if scene.melt_steps > 0:
         melt_scene = replace(scene, ensemble="isoenergetic")
         r = _lammps_run(melt_scene, Path(run_dir) / MELT_DIR, x, v, rate=0.0,
-                        steps=scene.melt_steps, pair=pair, record=False, checkpoints=1)
+                        steps=scene.melt_steps, pair=pair, record=False, checkpoints=1,
+                        stop=stop)
         x = wrap_positions(r.x_final, scene.box)
         v = r.v_final - r.v_final.mean(axis=0)
         info["start"] = (f"lattice, spacing 2, Gaussian velocities, then {scene.t_melt:g} time units"
@@ -578,8 +770,21 @@ def fluid_start(scene: Shear, run_dir, *, pair=None) -> ShearStart:
     return ShearStart(x=x, v=v, info=info)
 
 
+def saved_start(scene: Shear, run_dir, *, pair=None, stop=None) -> ShearStart:
+    """:func:`fluid_start`, kept in ``run_dir/start.npz`` (written atomically once the melt is
+    done): a resumed run reads it instead of melting again."""
+    path = Path(run_dir) / START_FILE
+    if path.is_file():
+        with np.load(path) as z:
+            return ShearStart(x=z["x"], v=z["v"], info=json.loads(str(z["info"])))
+    start = fluid_start(scene, run_dir, pair=pair, stop=stop)
+    write_npz_atomic(path, x=start.x, v=start.v, info=json.dumps(start.info))
+    return start
+
+
 def run_lammps_shear(scene: Shear, run_dir, start: ShearStart, *, pair=None, dump: bool = False,
-                     checkpoints: int = 20, progress=None) -> ShearRun:
+                     checkpoints: int = DEFAULT_CHUNKS, progress=None, stop=None,
+                     save: bool = False, resume: bool = False) -> ShearRun:
     """Run the shear in LAMMPS from ``start`` (template ``lammps_inputs/shear.in``).
 
     Parameters
@@ -594,12 +799,15 @@ def run_lammps_shear(scene: Shear, run_dir, start: ShearStart, *, pair=None, dum
         Write ``trajectory.lammpstrj`` every ``sample_every`` steps.
     checkpoints : int
         How many times LAMMPS's own energy and P_xy are read (the run is split into that many
-        ``run`` commands).
+        ``run`` commands); with ``save``, a checkpoint is written after each.
+    stop, save, resume
+        Interruption, checkpoints and resume, as in :func:`_lammps_run`.
     """
     pair = pair or TableSpec(scene.kernel, m=scene.m, D=scene.D)
     return _lammps_run(scene, run_dir, start.x, start.v, rate=scene.rate, steps=scene.steps,
                        pair=pair, checkpoints=checkpoints,
-                       dump_every=scene.sample_every if dump else 0, progress=progress)
+                       dump_every=scene.sample_every if dump else 0, progress=progress,
+                       stop=stop, save=save, resume=resume)
 
 
 def run_numpy_shear(scene: Shear, start: ShearStart, steps: int | None = None):
@@ -711,8 +919,28 @@ class ShearReport:
     summary: dict
 
 
+def _sample_series(scene: Shear, samples: np.ndarray, sample_steps: np.ndarray) -> dict:
+    series = {"sample_time": np.asarray(sample_steps) * scene.dt}
+    for k, q in enumerate(QUANTITIES):
+        series[q] = samples[:, k]
+    for comp in ("xx", "xy", "yy"):
+        series[f"P{comp}"] = series[f"P{comp}_kin"] + series[f"P{comp}_pot"]
+    return series
+
+
+def _resume_hint(run_dir: Path) -> str:
+    return f"resume with: pyspam shear --resume {shlex.quote(str(run_dir))}"
+
+
+def _clear_checkpoints(run_dir: Path) -> None:
+    """A new run in an old directory (``--force``) must never resume the old run's state."""
+    for name in (RESULTS_FILE, CHECKPOINT_FILE, START_FILE, *sum(CHECKPOINT_SETS, ())):
+        (run_dir / name).unlink(missing_ok=True)
+
+
 def shear(scene: Shear, out=None, *, force: bool = False, dump: bool = False,
-          verbose: bool = False, command_line: str = "", pair=None) -> ShearReport:
+          verbose: bool = False, command_line: str = "", pair=None,
+          checkpoint_every: float | None = None, resume: bool = False) -> ShearReport:
     """Fluid start, LAMMPS shear run, second-half analysis, ``results.h5`` in the run directory.
 
     Attributes written: every scene parameter, ``eta``, ``eta_error`` and each averaged quantity
@@ -720,12 +948,37 @@ def shear(scene: Shear, out=None, *, force: bool = False, dump: bool = False,
     ``energy_error_max`` (LAMMPS's own PE + temp/deform kinetic energy + self terms against the
     target, at the checkpoints), wall times and versions. Series: per-sample means of the pressure
     parts, kT, K, PE and the multipliers, and the checkpoints.
+
+    Faults: a checkpoint is written every ``checkpoint_every`` time units (default a twentieth of
+    the run; :meth:`Shear.chunks`). SIGINT or SIGTERM stops LAMMPS within a step; the samples so
+    far go into a ``results.h5`` marked incomplete (``complete = 0``, ``incomplete_reason``,
+    ``last_step``; eta from them if they fill the blocks) and
+    :class:`~pyspam.errors.Interrupted` is raised with the resume command. ``resume=True`` (see
+    :func:`resume_shear`) continues ``out`` from its last checkpoint (or from the melted start, or
+    the beginning, if it got no further) and gives the uninterrupted run's results bit for bit.
     """
+    from .errors import Interrupted
+    from .interrupt import StopRequest
     from .runs import new_run_dir, versions
+    from .table import LeptonSpec
 
     t0 = time.perf_counter()
-    run_dir = new_run_dir(out, force, f"shear-eps{scene.rate:g}")
+    chunks = scene.chunks(checkpoint_every)
     pair = pair or TableSpec(scene.kernel, m=scene.m, D=scene.D)
+    if resume:
+        run_dir = Path(out)
+    else:
+        run_dir = new_run_dir(out, force, f"shear-eps{scene.rate:g}")
+        _clear_checkpoints(run_dir)
+        write_json_atomic(run_dir / RUN_FILE, {
+            "scene": scene.arguments(), "command_line": command_line,
+            "options": {"dump": bool(dump), "checkpoint_every": checkpoint_every,
+                        "pair": "lepton" if isinstance(pair, LeptonSpec) else "table"}})
+    base_attrs = {**scene.parameters(), "engine": "lammps",
+                  "integrator": "verlet (fix nve) + Gaussian multiplier (fix external)",
+                  "pair_style": pair.pair_style, "neighbour_skin": NEIGHBOUR_SKIN,
+                  "checkpoints": chunks, "box_one_step_ahead": True,
+                  "command_line": command_line, **versions()}
     bar = None
     if verbose:
         from MDAnalysis.lib.log import ProgressBar
@@ -733,8 +986,23 @@ def shear(scene: Shear, out=None, *, force: bool = False, dump: bool = False,
         bar = ProgressBar(total=scene.steps, desc=f"shear eps={scene.rate:g} (steps)", unit="step")
     progress = (lambda k, n: bar.update(k - bar.n)) if bar else None
     try:
-        start = fluid_start(scene, run_dir, pair=pair)
-        md = run_lammps_shear(scene, run_dir, start, pair=pair, dump=dump, progress=progress)
+        with StopRequest() as stop:
+            start = saved_start(scene, run_dir, pair=pair, stop=stop)
+            md = run_lammps_shear(scene, run_dir, start, pair=pair, dump=dump, progress=progress,
+                                  checkpoints=chunks, stop=stop, save=True,
+                                  resume=resume and (run_dir / CHECKPOINT_FILE).is_file())
+    except Interrupted as exc:
+        samples = getattr(exc, "samples", np.zeros((0, len(QUANTITIES))))
+        steps = getattr(exc, "sample_steps", np.zeros(0, dtype=np.int64))
+        attrs = {**base_attrs, "complete": False, "incomplete_reason": f"Interrupted: {exc}",
+                 "last_step": -1 if exc.step is None else int(exc.step),
+                 "samples_done": len(samples)}
+        if len(samples) >= 2 * scene.blocks:
+            attrs.update(summarize(scene, samples))
+        write_results(run_dir / RESULTS_FILE, attrs, _sample_series(scene, samples, steps),
+                      force=True)
+        raise Interrupted(f"{exc}; {RESULTS_FILE} (incomplete) holds the {len(samples)} samples "
+                          f"so far; {_resume_hint(run_dir)}", exc.signum, exc.step) from None
     except LammpsError as exc:
         exc.run_dir = run_dir
         raise
@@ -744,31 +1012,66 @@ def shear(scene: Shear, out=None, *, force: bool = False, dump: bool = False,
     summary = summarize(scene, md.samples)
     cmp = compare_table_i(scene, summary)
     e_err = np.abs(md.checkpoint_E_total - scene.e_total) / scene.e_total
-    series = {"sample_time": md.sample_steps * scene.dt}
-    for k, q in enumerate(QUANTITIES):
-        series[q] = md.samples[:, k]
-    for comp in ("xx", "xy", "yy"):
-        series[f"P{comp}"] = series[f"P{comp}_kin"] + series[f"P{comp}_pot"]
+    series = _sample_series(scene, md.samples, md.sample_steps)
     series.update({"checkpoint_step": md.checkpoint_step,
                    "checkpoint_time": md.checkpoint_step * scene.dt,
                    "checkpoint_E_total": md.checkpoint_E_total,
                    "checkpoint_energy_error": (md.checkpoint_E_total - scene.e_total) / scene.e_total,
                    "checkpoint_Pxy_lammps": md.checkpoint_Pxy_lammps})
-    attrs = {**scene.parameters(), **summary, **cmp, **start.info, **md.table_error,
-             "engine": "lammps", "integrator": "verlet (fix nve) + Gaussian multiplier (fix external)",
-             "pair_style": pair.pair_style, "neighbour_skin": NEIGHBOUR_SKIN,
+    attrs = {**base_attrs, **summary, **cmp, **start.info, **md.table_error,
              "energy_error_max": float(e_err.max()) if len(e_err) else math.nan,
              "wall_md": md.wall_md, "wall_md_setup": md.wall_setup,
              "us_per_step": 1e6 * md.wall_md / scene.steps,
              "tilt_final": md.tilt_final, "velocity_remaps": md.extra["velocity_remaps"],
-             "box_one_step_ahead": True,
              "work_balance": summary["zeta"] / summary["zeta_gauss"] - 1.0
              if summary["zeta_gauss"] else math.nan,
-             "command_line": command_line, **versions(),
-             "complete": True}
+             "complete": True, "resumed": bool(resume)}
     attrs["wall_total"] = time.perf_counter() - t0
-    path = write_results(run_dir / RESULTS_FILE, attrs, series, force=force)
+    path = write_results(run_dir / RESULTS_FILE, attrs, series, force=True)
     return ShearReport(run_dir, path, attrs, series, summary)
+
+
+def _read_run(run_dir: Path) -> dict:
+    spec = Path(run_dir) / RUN_FILE
+    if not spec.is_file():
+        raise OutputExistsError(f"resume: {str(run_dir)!r} holds no pyspam shear run "
+                                f"({RUN_FILE} missing)")
+    data = json.loads(spec.read_text())
+    if data.get("scene", {}).get("rate") is None and "table" not in data:
+        raise OutputExistsError(f"resume: {str(run_dir)!r} holds no pyspam shear run")
+    return data
+
+
+def _complete(run_dir: Path) -> bool:
+    from .results import read_results
+
+    path = Path(run_dir) / RESULTS_FILE
+    return path.is_file() and bool(read_results(path)[0].get("complete"))
+
+
+def resume_shear(run_dir, *, verbose: bool = False, command_line: str = "", echo=print):
+    """Continue an interrupted ``pyspam shear`` run (or ``--table``) from its last checkpoint.
+
+    Returns the :class:`ShearReport` of a single run, or ``(rows, root)`` of a table, whose
+    finished rates are read back and whose interrupted one is resumed."""
+    from .table import LeptonSpec
+
+    run_dir = Path(run_dir)
+    data = _read_run(run_dir)
+    note = data.get("command_line", "") + (f" (resumed: {command_line})" if command_line else "")
+    if "table" in data:
+        t = data["table"]
+        return shear_table(t["rates"], times=t["times"], out=run_dir, verbose=verbose,
+                           base=Shear.from_arguments(data["scene"]), command_line=note,
+                           checkpoint_every=t.get("checkpoint_every"), echo=echo, resume=True)
+    if _complete(run_dir):
+        raise OutputExistsError(f"resume: the run in {str(run_dir)!r} is already complete")
+    scene = Shear.from_arguments(data["scene"])
+    opts = data["options"]
+    pair = (LeptonSpec if opts["pair"] == "lepton" else TableSpec)(scene.kernel, m=scene.m,
+                                                                    D=scene.D)
+    return shear(scene, run_dir, dump=opts["dump"], verbose=verbose, command_line=note,
+                 pair=pair, checkpoint_every=opts["checkpoint_every"], resume=True)
 
 
 def report_lines(scene: Shear, attrs: dict) -> list[str]:
@@ -879,7 +1182,8 @@ def default_time(rate: float) -> float:
 
 def shear_table(rates=TABLE_RATES, *, times=None, out=None, force: bool = False,
                 base: Shear | None = None, verbose: bool = False, command_line: str = "",
-                echo=print) -> tuple[list[dict], Path]:
+                echo=print, checkpoint_every: float | None = None,
+                resume: bool = False) -> tuple[list[dict], Path]:
     """Run the shear at each rate, print the table in the shape of Table I, store it.
 
     Parameters
@@ -892,7 +1196,14 @@ def shear_table(rates=TABLE_RATES, *, times=None, out=None, force: bool = False,
         ``out/table1.md`` (default a new ``runs/shear-table-NNN``).
     base : Shear, optional
         The other parameters (side, dt, seed, energy, ...).
+    checkpoint_every : float, optional
+        Checkpoint interval of each run (:func:`shear`).
+    resume : bool
+        Continue the table in ``out`` (:func:`resume_shear`): finished rates are read back, the
+        interrupted one resumed, the rest run.
     """
+    from .errors import Interrupted
+    from .results import read_results
     from .runs import new_run_dir
 
     rates = [float(r) for r in rates]
@@ -906,14 +1217,33 @@ def shear_table(rates=TABLE_RATES, *, times=None, out=None, force: bool = False,
         raise ParameterError("time", f"one run length or one per rate ({len(rates)})", times)
     base = base or Shear()
     scenes = [replace(base, rate=r, time=t) for r, t in zip(rates, times)]  # validates all first
-    root = new_run_dir(out, force, "shear-table")
+    for sc in scenes:
+        sc.chunks(checkpoint_every)
+    if resume:
+        root = Path(out)
+    else:
+        root = new_run_dir(out, force, "shear-table")
+        write_json_atomic(root / RUN_FILE, {
+            "scene": base.arguments(), "command_line": command_line,
+            "table": {"rates": rates, "times": [float(t) for t in times],
+                      "checkpoint_every": checkpoint_every}})
     done = []
     for sc in scenes:
-        rep = shear(sc, root / f"eps-{sc.rate:g}", force=force, verbose=verbose,
-                    command_line=command_line)
-        for line in report_lines(sc, rep.attrs):
+        sub = root / f"eps-{sc.rate:g}"
+        try:
+            if resume and _complete(sub):
+                attrs = read_results(sub / RESULTS_FILE)[0]
+            else:
+                again = resume and (sub / RUN_FILE).is_file()
+                attrs = shear(sc, sub, force=force or resume, verbose=verbose,
+                              command_line=command_line, checkpoint_every=checkpoint_every,
+                              resume=again).attrs
+        except Interrupted as exc:  # point at the table, which resumes this run and the rest
+            raise Interrupted(str(exc).replace(_resume_hint(sub), _resume_hint(root)),
+                              exc.signum, exc.step) from None
+        for line in report_lines(sc, attrs):
             echo(line)
-        done.append((sc, rep.attrs))
+        done.append((sc, attrs))
     rows = table_rows(done)
     write_table(rows, root / "table1")
     echo(format_table(rows))
@@ -951,12 +1281,31 @@ def add_shear_parser(subparsers) -> argparse.ArgumentParser:
                    help=f"rates for --table (default {' '.join(f'{r:g}' for r in TABLE_RATES)})")
     p.add_argument("--dump", action="store_true",
                    help="also write a trajectory dump (every sample, 1 time unit)")
+    p.add_argument("--checkpoint-every", type=_number, default=None, metavar="T",
+                   help="write a checkpoint every T time units (default a twentieth of the run)")
+    p.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue an interrupted run (or --table) from its last checkpoint (its "
+                   "parameters come from DIR/run.json; give no other run options)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
 
-def run_shear_command(args, command_line: str = "") -> int:
-    """Run ``pyspam shear`` from parsed arguments; raise ParameterError/PyspamError on bad input."""
+def run_shear_command(args, command_line: str = "", argv=()) -> int:
+    """Run ``pyspam shear`` from parsed arguments; raise ParameterError/PyspamError on bad input.
+    ``argv`` (the command line's arguments) is checked for options given beside ``--resume``."""
+    if args.resume is not None:
+        given = [a.split("=")[0] for a in argv if a.startswith("--")
+                 and a.split("=")[0] not in ("--resume", "--quiet")]
+        if given:
+            raise ParameterError("--resume", "given alone (the run's parameters are in its "
+                                 "run.json)", " ".join(given))
+        rep = resume_shear(args.resume, verbose=not args.quiet, command_line=command_line)
+        if isinstance(rep, ShearReport):
+            print(f"run directory: {rep.run_dir}  (resumed)")
+            for line in report_lines(Shear.from_arguments(_read_run(rep.run_dir)["scene"]),
+                                     rep.attrs):
+                print(line)
+        return 0
     if args.table:
         if args.rate is not None:
             raise ParameterError("rate", "not given with --table (use --rates)", args.rate)
@@ -965,7 +1314,8 @@ def run_shear_command(args, command_line: str = "") -> int:
             _check_nonnegative("rates", r)
         base = Shear(dt=args.dt, side=args.side, seed=args.seed)
         shear_table(rates, times=args.time, out=args.out, force=args.force, base=base,
-                    verbose=not args.quiet, command_line=command_line)
+                    verbose=not args.quiet, command_line=command_line,
+                    checkpoint_every=args.checkpoint_every)
         return 0
     if args.rates is not None:
         raise ParameterError("rates", "given only with --table", args.rates)
@@ -976,7 +1326,7 @@ def run_shear_command(args, command_line: str = "") -> int:
     scene = Shear(rate=rate, time=default_time(rate) if args.time is None else args.time,
                   dt=args.dt, side=args.side, seed=args.seed)
     rep = shear(scene, args.out, force=args.force, dump=args.dump, verbose=not args.quiet,
-                command_line=command_line)
+                command_line=command_line, checkpoint_every=args.checkpoint_every)
     print(f"run directory: {rep.run_dir}")
     for line in report_lines(scene, rep.attrs):
         print(line)

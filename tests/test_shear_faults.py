@@ -1,0 +1,189 @@
+"""Long shear runs survive faults: real signals to a running ``pyspam shear`` (in the shear and in
+the melt before it), resume bit for bit across box flips, checkpoints placed away from flips, a
+resumed Table I, refusals."""
+
+import csv
+import json
+import math
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from pyspam.results import read_results
+from pyspam.shear import Shear, _lammps_run, chunk_ends, fluid_start
+from pyspam.table import TableSpec
+
+#: N = 64, 30000 steps in 30 checkpointed chunks, a box flip every 2000 steps; about 5 s here
+RUN = ["--rate", 0.1, "--time", 150, "--side", 8, "--checkpoint-every", 5, "--quiet"]
+
+
+def start(*args):
+    return subprocess.Popen([sys.executable, "-m", "pyspam.cli", "shear", *map(str, args)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for(condition, proc, timeout=120):
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        assert proc.poll() is None, proc.communicate()
+        if condition():
+            return
+        time.sleep(0.02)
+    raise AssertionError("the run did not get far enough")
+
+
+def checkpointed(path, step):
+    def ok():
+        try:
+            return json.loads(path.read_text())["step"] >= step
+        except (OSError, ValueError, KeyError):
+            return False
+    return ok
+
+
+@pytest.fixture(scope="module")
+def whole(tmp_path_factory):
+    out = tmp_path_factory.mktemp("shear-whole") / "run"
+    p = run_cli("shear", *RUN, "--dump", "--out", out)
+    assert p.returncode == 0, p.stderr
+    return out
+
+
+def assert_same_run(out, whole):
+    attrs, series = read_results(out / "results.h5")
+    whole_attrs, whole_series = read_results(whole / "results.h5")
+    assert attrs["complete"] == 1 and attrs["resumed"] == 1
+    assert set(series) == set(whole_series)
+    for key in whole_series:
+        np.testing.assert_array_equal(series[key], whole_series[key], err_msg=key)
+    for key in ("eta", "eta_error", "kT", "energy_error_max", "velocity_remaps", "tilt_final"):
+        assert attrs[key] == whole_attrs[key], key
+
+
+def test_interrupted_shear_keeps_samples_and_resumes_bit_for_bit(tmp_path, whole):
+    out = tmp_path / "run"
+    proc = start(*RUN, "--dump", "--out", out)
+    wait_for(checkpointed(out / "checkpoint.json", 9000), proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err
+    assert "interrupted by SIGINT" in lines[0] and f"pyspam shear --resume {out}" in lines[0]
+    attrs, series = read_results(out / "results.h5")
+    assert attrs["complete"] == 0 and "SIGINT" in attrs["incomplete_reason"]
+    n = attrs["samples_done"]
+    assert n >= 45 and len(series["Pxy"]) == n  # a sample every 200 steps, past step 9000
+    assert attrs["last_step"] >= series["sample_time"][-1] / 0.005
+    assert "eta" in attrs  # the samples so far fill the blocks
+    frames = (out / "trajectory.lammpstrj").read_text().count("ITEM: TIMESTEP")
+    assert frames >= n and not (out / "trajectory.lammpstrj.part").exists()
+    assert not list(out.glob(".*tmp*"))
+    p = run_cli("shear", "--resume", out, "--quiet")
+    assert p.returncode == 0, p.stderr
+    assert_same_run(out, whole)
+    assert (out / "trajectory.lammpstrj").read_bytes() == \
+        (whole / "trajectory.lammpstrj").read_bytes()
+
+
+def test_interrupted_melt_resumes_from_the_start(tmp_path, whole):
+    """SIGTERM while the lattice melts: nothing sampled yet, results.h5 says so; the resumed run
+    melts again and is the uninterrupted run (run without --dump: the results do not depend on
+    it)."""
+    out = tmp_path / "run"
+    proc = start(*RUN, "--out", out)
+    wait_for(lambda: (out / "melt" / "in.lammps").exists(), proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert len(err.strip().splitlines()) == 1 and "pyspam shear --resume" in err
+    attrs, series = read_results(out / "results.h5")
+    assert attrs["complete"] == 0 and attrs["samples_done"] == len(series["Pxy"]) == 0
+    assert not (out / "start.npz").exists() and not (out / "checkpoint.json").exists()
+    p = run_cli("shear", "--resume", out, "--quiet")
+    assert p.returncode == 0, p.stderr
+    assert_same_run(out, whole)
+
+
+@pytest.mark.parametrize("at", [5, 9])
+def test_resume_across_box_flips_is_bit_identical(tmp_path, at):
+    """The Python API: a copy of the run directory taken at checkpoint ``at`` of 12 (the box has
+    flipped 2 or 4 times by then) resumes to the same bits as the run it was copied from."""
+    scene = Shear(side=8, rate=0.1, time=60.0, t_melt=5.0, blocks=4)
+    st = fluid_start(scene, tmp_path / "start")
+    pair = TableSpec(scene.kernel)
+    ends = chunk_ends(scene.steps, 12, 1.0 / (0.1 * scene.dt))
+
+    def copy(done, n):
+        if done == ends[at - 1]:
+            shutil.copytree(tmp_path / "A", tmp_path / "B")
+
+    a = _lammps_run(scene, tmp_path / "A", st.x, st.v, rate=0.1, steps=scene.steps, pair=pair,
+                    checkpoints=12, save=True, progress=copy)
+    b = _lammps_run(scene, tmp_path / "B", st.x, st.v, rate=0.1, steps=scene.steps, pair=pair,
+                    checkpoints=12, save=True, resume=True)
+    assert a.extra["velocity_remaps"] > 0 and abs(a.tilt_final) <= scene.box_side / 2
+    np.testing.assert_array_equal(a.samples, b.samples)
+    np.testing.assert_array_equal(a.x_final, b.x_final)
+    np.testing.assert_array_equal(a.v_final, b.v_final)
+    np.testing.assert_array_equal(a.checkpoint_E_total, b.checkpoint_E_total)
+
+
+@pytest.mark.parametrize("steps, chunks, flip_every", [
+    (60000, 20, 2000.0), (30000, 30, 1000.0), (80000, 20, 1.0 / (0.05 * 0.005)),
+    (1000, 7, 33.3), (100, 100, 7.0), (500, 20, math.inf)])
+def test_checkpoints_keep_away_from_box_flips(steps, chunks, flip_every):
+    ends = chunk_ends(steps, chunks, flip_every)
+    assert ends[-1] == steps and np.all(np.diff(ends) > 0) and ends[0] > 0
+    if math.isfinite(flip_every):
+        flips = np.floor((np.arange(1, steps / flip_every + 2) - 0.5) * flip_every)
+        gap = np.min(np.abs(ends[:-1, None] - flips[None, :]), axis=1)
+        assert np.all(gap >= 3)
+    else:
+        assert len(ends) == chunks
+
+
+def test_interrupted_table_resumes(tmp_path):
+    """--table: SIGINT during the second rate; --resume reads the first back, resumes the second
+    and gives the table of an uninterrupted run."""
+    args = ["--table", "--rates", 0.1, 0.2, "--time", 100, "--side", 8, "--checkpoint-every", 5,
+            "--quiet"]
+    p = run_cli("shear", *args, "--out", tmp_path / "whole")
+    assert p.returncode == 0, p.stderr
+    out = tmp_path / "run"
+    proc = start(*args, "--out", out)
+    wait_for(checkpointed(out / "eps-0.2" / "checkpoint.json", 5000), proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and f"pyspam shear --resume {out}" in err, err
+    p = run_cli("shear", "--resume", out, "--quiet")
+    assert p.returncode == 0, p.stderr
+
+    def rows(d):
+        with open(d / "table1.csv") as fh:
+            return [{k: v for k, v in r.items() if not k.startswith("wall")}
+                    for r in csv.DictReader(fh)]
+
+    assert rows(out) == rows(tmp_path / "whole")
+    assert read_results(out / "eps-0.1" / "results.h5")[0]["resumed"] == 0  # read back, not rerun
+    assert read_results(out / "eps-0.2" / "results.h5")[0]["resumed"] == 1
+
+
+def test_shear_resume_refusals(tmp_path, whole):
+    p = run_cli("shear", "--resume", whole)
+    assert p.returncode == 2 and "already complete" in p.stderr
+    p = run_cli("shear", "--resume", tmp_path)
+    assert p.returncode == 2 and "holds no pyspam shear run" in p.stderr
+    p = run_cli("shear", "--resume", whole, "--rate", 0.1)
+    assert p.returncode == 2 and "--resume must be given alone" in p.stderr
+    for bad in (0, -1, "nan"):
+        p = run_cli("shear", "--rate", 0.1, "--checkpoint-every", bad, "--out", tmp_path / "x")
+        assert p.returncode == 2 and "--checkpoint-every must be" in p.stderr, p.stderr
+        assert len(p.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()  # refused before anything was written
