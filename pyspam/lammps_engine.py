@@ -292,6 +292,16 @@ class LammpsSession:
         data = np.array(self.lmp.numpy.extract_atom(name)[:n, :ncols], dtype=np.float64)
         return data[np.argsort(ids)]
 
+    def set_positions(self, x_by_id: np.ndarray) -> None:
+        """Overwrite the atoms' x and y with ``x_by_id`` (N, 2), rows in id order (a collective
+        under MPI). A resumed triclinic run needs it: ``read_restart`` maps positions to box
+        units and back, which changes their last bits."""
+        n = int(self.lmp.get_natoms())
+        data = self.lmp.gather_atoms("x", 1, 3)
+        view = np.ctypeslib.as_array(data).reshape(n, 3)
+        view[:, :2] = np.asarray(x_by_id, dtype=np.float64)
+        self.lmp.scatter_atoms("x", 1, 3, data)
+
 
 def write_data_file(path, x, v, box_lo, box_hi, tilt: float = 0.0) -> None:
     """Write a LAMMPS ``atomic`` data file with positions and velocities at full precision.
@@ -582,6 +592,8 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
 
         try:
             s.shared_commands(lines)
+            if ckpt is not None and ckpt.get("positions_file"):
+                s.set_positions(np.load(run_dir / ckpt["positions_file"]))
             terr = table.measured_error(run_dir) if rank0 else {}
             e0 = ckpt["e0"] if ckpt else None
             guarded = False
@@ -625,9 +637,18 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
                 rec["ke"].append(0.5 * table.m * float(np.sum(vel * vel)))
                 restart = CHECKPOINT_RESTARTS[frame % 2]
                 s.command(f"write_restart {restart}")
+                positions = None
+                if tilt:  # the positions read_restart would round-trip (set_positions)
+                    positions = restart.replace(".restart", ".x.npy")
+                    x_now = s.atoms_by_id("x")
+                    if rank0:
+                        tmp = run_dir / f".{positions}.tmp.npy"
+                        np.save(tmp, x_now)
+                        os.replace(tmp, run_dir / positions)
                 if rank0:
                     write_json_atomic(ckpt_file, {"frame": frame, "checkpoint_step": step,
                                                   "restart_file": restart, "e0": e0,
+                                                  "positions_file": positions,
                                                   "wall_md": wall_md, **rec})
                 if progress is not None:
                     progress(frame + 1, frames)

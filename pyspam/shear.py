@@ -645,9 +645,7 @@ def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, p
                               record=record, remap=not lammps_remap)
         if ckpt is not None:
             cb.restore(ckpt["callback"])
-            nlocal = int(s.lmp.extract_setting("nlocal"))
-            ids = np.asarray(s.lmp.numpy.extract_atom("id")[:nlocal]).reshape(-1)
-            s.lmp.numpy.extract_atom("x")[:nlocal, :2] = ckpt["callback"]["x_by_id"][ids - 1]
+            s.set_positions(ckpt["callback"]["x_by_id"])
         s.lmp.set_fix_external_callback(FIX_ERGOSTAT, cb, None)
 
         def checkpoint():

@@ -129,3 +129,26 @@ def test_resume_refusals(tmp_path, uninterrupted):
     assert p.returncode == 2 and "holds no pyspam run" in p.stderr
     p = run_cli("expand", "--resume", uninterrupted["lammps"], "--side", 8)
     assert p.returncode == 2 and "--resume must be given alone" in p.stderr
+
+
+def test_hex_cell_resume_is_identical(tmp_path):
+    """The hexagonal cell is a triclinic box, whose positions read_restart round-trips through box
+    units; the checkpoint puts them back, and the resumed run is still bit for bit."""
+    whole = tmp_path / "whole"
+    p = run_cli("expand", *RUN, "--cell", "hex", "--out", whole)
+    assert p.returncode == 0, p.stderr
+    out = tmp_path / "run"
+    proc = start(out, "--cell", "hex")
+    wait_for_frames(out, "lammps", 5, proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert json.loads((out / "checkpoint.json").read_text())["positions_file"]
+    p = run_cli("expand", "--resume", out, "--quiet")
+    assert p.returncode == 0, p.stderr
+    assert (out / "trajectory.lammpstrj").read_bytes() == \
+        (whole / "trajectory.lammpstrj").read_bytes()
+    _, a = read_results(out / "results.h5")
+    _, b = read_results(whole / "results.h5")
+    for key in b:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
