@@ -18,9 +18,11 @@ S_grid equal S_lag on a uniform state (tested).
 
 Positions are taken relative to the box's lower corner (MDAnalysis shifts a LAMMPS dump's box to the
 origin; callers with LAMMPS's own arrays subtract ``box_lo``). All sums are in float64 whatever the
-input precision. Particle pairs come from :class:`scipy.spatial.cKDTree` with periodic ``boxsize``
-(about 8x faster than MDAnalysis's FastNS on a dense 65536-particle frame, measured); the minimum
-image is therefore unique only for boxes wider than ``2h``, which is checked.
+input precision. The kernel sums run in compiled loops over a periodic cell list
+(:mod:`pyspam.fastsum`, numba); the numpy references (:func:`particle_fields_pairs`, pairs from
+:class:`scipy.spatial.cKDTree`, itself about 8x faster than MDAnalysis's FastNS on a dense
+65536-particle frame, and :func:`grid_fields_numpy`) agree with them to round-off. The minimum
+image is unique only for boxes wider than ``2h``, which is checked.
 """
 
 from __future__ import annotations
@@ -34,7 +36,9 @@ from MDAnalysis.analysis.base import AnalysisBase, Results
 from MDAnalysis.analysis.results import ResultsGroup
 from scipy.spatial import cKDTree
 
+from .dump import FastDumpReader
 from .errors import DumpError, ParameterError, PyspamError
+from .fastsum import grid_sums, lucy_sums
 from .kernels import Lucy
 
 #: per-frame quantities written as the ``series`` group of results.h5 (an interface: keep names)
@@ -134,6 +138,10 @@ def hex_as_rectangle(x, box, tilt: float):
 def particle_fields(x, v, box, kernel: Lucy, m: float = 1.0, tilt: float = 0.0):
     """Smooth-particle density, local mean velocity and mean square speed at every particle.
 
+    The sums run in compiled loops over a cell list (:func:`pyspam.fastsum.lucy_sums`); the
+    numpy pair-list version, :func:`particle_fields_pairs`, gives the same numbers to round-off
+    (tested) and is the reference.
+
     Parameters
     ----------
     x : ndarray, shape (N, 2)
@@ -156,13 +164,33 @@ def particle_fields(x, v, box, kernel: Lucy, m: float = 1.0, tilt: float = 0.0):
     """
     tilt = check_tilt(box, tilt)
     if tilt:
-        n = len(x)
-        x2, rect = hex_as_rectangle(x, box, tilt)
-        v = np.asarray(v, dtype=np.float64)[:, :2]
-        f = particle_fields(x2, np.concatenate([v, v]), rect, kernel, m)
-        out = {k: f[k][:n] for k in ("rho", "v_mean", "v2_mean", "v2")}
-        out["n_pairs"] = f["n_pairs"] // 2
-        return out
+        return _hex_fields(particle_fields, x, v, box, kernel, m, tilt)
+    box = check_box(box, kernel.h)
+    x = np.ascontiguousarray(wrap(x, box))
+    v = np.ascontiguousarray(np.asarray(v, dtype=np.float64)[:, :2])
+    sums, n_pairs = lucy_sums(x, v, box, float(kernel.h))
+    rho = m * sums[:, 0]
+    return {"rho": rho, "v_mean": m * sums[:, 1:3] / rho[:, None], "v2_mean": m * sums[:, 3] / rho,
+            "v2": np.einsum("ij,ij->i", v, v), "n_pairs": int(n_pairs)}
+
+
+def _hex_fields(fields, x, v, box, kernel: Lucy, m: float, tilt: float):
+    """``fields`` of a hexagonal cell, through the rectangle holding it twice."""
+    n = len(x)
+    x2, rect = hex_as_rectangle(x, box, tilt)
+    v = np.asarray(v, dtype=np.float64)[:, :2]
+    f = fields(x2, np.concatenate([v, v]), rect, kernel, m)
+    out = {k: f[k][:n] for k in ("rho", "v_mean", "v2_mean", "v2")}
+    out["n_pairs"] = f["n_pairs"] // 2
+    return out
+
+
+def particle_fields_pairs(x, v, box, kernel: Lucy, m: float = 1.0, tilt: float = 0.0):
+    """:func:`particle_fields` from an explicit pair list (scipy's cKDTree) and numpy sums: the
+    reference for the compiled version (about 10x slower on a dense frame)."""
+    tilt = check_tilt(box, tilt)
+    if tilt:
+        return _hex_fields(particle_fields_pairs, x, v, box, kernel, m, tilt)
     box = check_box(box, kernel.h)
     x = wrap(x, box)
     v = np.asarray(v, dtype=np.float64)[:, :2]
@@ -193,6 +221,32 @@ def grid_shape(box, spacing: float) -> tuple[int, int]:
 
 def grid_fields(x, v, box, kernel: Lucy, spacing: float, m: float = 1.0):
     """Grid fields rho_g, (rho v)_g, (rho v.v)_g on the periodic grid (paper Sec. IV).
+
+    Grid points sit at ``(k + 1/2) * dg`` from the lower corner, ``dg = box / n`` with
+    ``n = round(box / spacing)``; each particle adds to every grid point within ``h``. Compiled
+    (:func:`pyspam.fastsum.grid_sums`); :func:`grid_fields_numpy` is the numpy reference.
+
+    Returns
+    -------
+    dict
+        ``rho`` (nx, ny), ``rho_v`` (nx, ny, 2), ``rho_v2`` (nx, ny), ``dA``, ``shape``.
+    """
+    box = np.asarray(box, dtype=np.float64)[:2]
+    x = np.ascontiguousarray(wrap(x, box))
+    v = np.ascontiguousarray(np.asarray(v, dtype=np.float64)[:, :2])
+    nx, ny = grid_shape(box, spacing)
+    acc = grid_sums(x, v, box, float(kernel.h), nx, ny)
+    return _grid_dict(m * acc, box, nx, ny)
+
+
+def _grid_dict(acc, box, nx: int, ny: int) -> dict:
+    dg = box / (nx, ny)
+    return {"rho": acc[0].reshape(nx, ny), "rho_v": np.stack([acc[1], acc[2]], -1).reshape(nx, ny, 2),
+            "rho_v2": acc[3].reshape(nx, ny), "dA": float(dg[0] * dg[1]), "shape": (nx, ny)}
+
+
+def grid_fields_numpy(x, v, box, kernel: Lucy, spacing: float, m: float = 1.0):
+    """Grid fields rho_g, (rho v)_g, (rho v.v)_g on the periodic grid (paper Sec. IV), in numpy.
 
     Grid points sit at ``(k + 1/2) * dg`` from the lower corner, ``dg = box / n`` with
     ``n = round(box / spacing)``. Each particle adds to every grid point within ``h`` (all periodic
@@ -235,8 +289,7 @@ def grid_fields(x, v, box, kernel: Lucy, spacing: float, m: float = 1.0):
             acc[2] += np.bincount(g, w * v[near, 1], nx * ny)
             acc[3] += np.bincount(g, w * v2[near], nx * ny)
     acc *= m
-    return {"rho": acc[0].reshape(nx, ny), "rho_v": np.stack([acc[1], acc[2]], -1).reshape(nx, ny, 2),
-            "rho_v2": acc[3].reshape(nx, ny), "dA": float(dg[0] * dg[1]), "shape": (nx, ny)}
+    return _grid_dict(acc, box, nx, ny)
 
 
 def grid_entropy(fields: dict, n: int, m: float = 1.0, D: float = 1.0) -> float:
@@ -422,7 +475,7 @@ def open_dump(path, dt: float = 1.0):
         with warnings.catch_warnings():  # a dump has no masses or types: the guesses are not used
             warnings.filterwarnings("ignore", "Guessed all Masses", UserWarning)
             warnings.filterwarnings("ignore", "Set all atom types", UserWarning)
-            u = mda.Universe(path, format="LAMMPSDUMP", topology_format="LAMMPSDUMP", dt=dt)
+            u = mda.Universe(path, format=FastDumpReader, topology_format="LAMMPSDUMP", dt=dt)
     except Exception as exc:
         raise DumpError(f"dump: cannot read {path!r}: {' '.join(str(exc).split())}") from None
     return u

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import importlib.metadata
 import importlib.resources
 import json
@@ -141,8 +142,9 @@ def balance_commands(balance: str) -> list[str]:
     return lines
 
 
+@functools.lru_cache(maxsize=1)
 def lammps_version() -> str:
-    """LAMMPS version as ``YYYYMMDD`` (of the loaded library)."""
+    """LAMMPS version as ``YYYYMMDD`` (of the loaded library; asked once per process)."""
     lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
     try:
         return str(lmp.version())

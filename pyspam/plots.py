@@ -10,12 +10,17 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
 
 def plot_entropy(series: dict, path, title: str = "") -> Path:
     """S_lab, S_lag and S_grid (per particle, units of k) against t/tau, as the paper's Fig. 3."""
     path = Path(path)
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    # a bare Figure (not pyplot's) with fixed margins: tight_layout would draw it twice, and this
+    # figure is drawn at the end of every run (part of the pipeline's overhead, issue 7)
+    fig = Figure(figsize=(6, 4), dpi=100)
+    ax = fig.subplots()
+    fig.subplots_adjust(left=0.14, right=0.97, bottom=0.13, top=0.92)
     t = series["t_over_tau"]
     ax.plot(t, series["S_lab"], "-", label=r"$S_{\rm lab}$")
     ax.plot(t, series["S_lag"], "-", label=r"$S_{\rm Lag}$")
@@ -27,7 +32,6 @@ def plot_entropy(series: dict, path, title: str = "") -> Path:
     ax.set_ylabel("entropy per particle / k")
     ax.set_title(title)
     ax.legend(frameon=False)
-    fig.tight_layout()
     return save_figure(fig, path)
 
 

@@ -162,16 +162,11 @@ def table_error(spec: TableSpec, pair_write_file) -> dict:
         ``table_force_error`` (max |F_lammps - F| / F_max), ``table_energy_error``
         (max |E_lammps - phi| / phi(0)), and the range of r checked.
     """
-    rows = []
-    with open(pair_write_file) as fh:
-        for line in fh:
-            parts = line.split()
-            if len(parts) == 4 and parts[0].isdigit():
-                rows.append([float(p) for p in parts[1:]])
-    data = np.array(rows)
-    if data.size == 0:
+    with open(pair_write_file) as fh:  # rows "index r energy force" after a short header
+        rows = [line for line in fh if (p := line.split()) and len(p) == 4 and p[0].isdigit()]
+    if not rows:
         raise ValueError(f"no table rows in {pair_write_file}")
-    r, e, f = data.T
+    r, e, f = np.loadtxt(rows, usecols=(1, 2, 3), ndmin=2).T
     return {
         "table_force_error": float(np.max(np.abs(f - spec.force(r))) / spec.force_max),
         "table_energy_error": float(np.max(np.abs(e - spec.energy(r))) / spec.energy_max),

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from pyspam.analysis import (SERIES, SPAMAnalysis, analyze_universe, frame_quantities,
-                             grid_fields, open_dump, particle_fields)
+                             grid_fields, grid_fields_numpy, open_dump, particle_fields,
+                             particle_fields_pairs)
 from pyspam.dump import write_frame
 from pyspam.errors import DumpError, ParameterError
 from pyspam.kernels import Lucy
@@ -262,3 +263,68 @@ def test_hexagonal_run_dump_equals_float64(tmp_path):
                              tilt=st.tilt)
     for key in ("S_lab", "S_lag", "S_grid"):
         assert res[key][-1] == pytest.approx(exact[key], abs=2e-6), key
+
+
+@pytest.mark.parametrize("box, n, h, tilt", [
+    ((12.5, 30.0), 300, 6.0, 0.0),     # two cells across x: the minimum image per pair
+    ((20.0, 20.0), 400, 6.0, 0.0),     # three cells a side: fixed image shifts
+    ((64.0, 40.0), 2000, 6.0, 0.0),
+    ((50.0, 50.0), 1500, 3.3, 0.0),
+    ((40.0, 40.0 * math.sqrt(3) / 2), 900, 6.0, 20.0),  # the hexagonal cell
+])
+def test_compiled_sums_equal_the_numpy_reference(box, n, h, tilt):
+    """The compiled cell-list sums (pyspam.fastsum) against the pair-list and grid references on
+    random clustered states: same pair count, fields equal to round-off (1e-13 relative: sums of
+    ~100 terms in another order), and the same bits on a second call (determinism)."""
+    rng = np.random.default_rng(n)
+    box = np.array(box)
+    x = rng.random((n, 2)) * box
+    x[: n // 3] = x[0] + rng.normal(scale=0.5, size=(n // 3, 2))  # a dense clump, some outside
+    v = rng.normal(size=(n, 2))
+    if tilt:  # keep positions inside the rhombus the way a dump has them
+        x[:, 0] = np.mod(x[:, 0], box[0]) + x[:, 1] / box[1] * tilt
+        x[:, 1] = np.mod(x[:, 1], box[1])
+    k = Lucy(h)
+    a = particle_fields(x, v, box, k, tilt=tilt)
+    b = particle_fields_pairs(x, v, box, k, tilt=tilt)
+    assert a["n_pairs"] == b["n_pairs"] > n
+    for key in ("rho", "v_mean", "v2_mean", "v2"):
+        np.testing.assert_allclose(a[key], b[key], rtol=1e-13, atol=1e-15, err_msg=key)
+    again = particle_fields(x, v, box, k, tilt=tilt)
+    assert all(np.array_equal(a[key], again[key]) for key in a if key != "n_pairs")
+    if not tilt:
+        g, r = grid_fields(x, v, box, k, 0.7), grid_fields_numpy(x, v, box, k, 0.7)
+        assert g["shape"] == r["shape"] and g["dA"] == r["dA"]
+        for key in ("rho", "rho_v", "rho_v2"):
+            np.testing.assert_allclose(g[key], r[key], rtol=1e-13, atol=1e-15, err_msg=key)
+
+
+@pytest.mark.parametrize("cell", ["square", "hex"])
+def test_fast_reader_reads_what_the_stock_reader_reads(tmp_path, small_expansion, cell):
+    """pyspam's FastDumpReader (MDAnalysis's DumpReader with a vectorised atom block) gives the
+    stock reader's float32 positions, velocities, boxes and steps, bit for bit."""
+    import warnings
+
+    import MDAnalysis as mda
+
+    if cell == "square":
+        path = small_expansion[1].run_dir / DUMP_FILE
+    else:
+        scene = FreeExpansion(side=24, t_end=0.5, frames=4, cell="hex")
+        st = scene.initial_state()
+        run_free_expansion(tmp_path, st.x, st.v, st.box_lo, st.box_hi,
+                           table=TableSpec(scene.kernel), dt=scene.dt,
+                           dump_every=scene.dump_every, frames=scene.frames, tilt=st.tilt)
+        path = tmp_path / DUMP_FILE
+    fast = open_dump(path, dt=0.05)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        stock = mda.Universe(str(path), format="LAMMPSDUMP", topology_format="LAMMPSDUMP",
+                             dt=0.05)
+    assert len(fast.trajectory) == len(stock.trajectory) > 1
+    for a, b in zip(fast.trajectory, stock.trajectory):
+        assert a.positions.dtype == b.positions.dtype == np.float32
+        np.testing.assert_array_equal(a.positions, b.positions)
+        np.testing.assert_array_equal(a.velocities, b.velocities)
+        np.testing.assert_array_equal(a.dimensions, b.dimensions)
+        assert a.data["step"] == b.data["step"] and a.time == b.time

@@ -1,0 +1,175 @@
+"""Compiled pair and grid sums of the analysis (numba): the kernel sums of :mod:`pyspam.analysis`
+in one pass over a periodic cell list, without building a pair list.
+
+For every particle i (self term included, paper Secs. II and IV)::
+
+    sums[i] = sum_j w(r_ij) * (1, vx_j, vy_j, |v_j|^2)
+
+and, on the grid, ``acc[g] = sum_i w(r_ig) * (1, vx_i, vy_i, |v_i|^2)``. The callers multiply by m
+and divide by rho. Everything is float64; the loops visit pairs in a fixed order (particles sorted
+by cell), so results are the same bits on every run. One thread: parallelism is over frames
+(MDAnalysis's backends).
+
+Why compiled: the analysis must keep up with LAMMPS (issue 7: at most 10% of the MD time on the
+default scene, 0.25 s for a dense frame of N = 65536). The numpy version (scipy's cKDTree pair list,
+then ``np.bincount`` per field) spends most of its time building and indexing 3.7 million pairs;
+these loops touch each pair once, in cache order, and need no pair storage. The numpy version stays
+as :func:`pyspam.analysis.particle_fields_pairs`, the reference the tests compare against.
+Compiled functions are cached on disk (``cache=True``), so only the first call on a machine pays the
+compilation (a few seconds).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _neighbour_offsets(n: int) -> np.ndarray:
+    """Distinct cell offsets -1, 0, +1 modulo ``n`` cells (fewer when n < 3: no cell twice)."""
+    if n >= 3:
+        return np.array([-1, 0, 1])
+    if n == 2:
+        return np.array([0, 1])
+    return np.array([0])
+
+
+@njit(cache=True)
+def _cell_list(x, box, h):
+    """Cells of side >= h: (ncx, ncy, order of particles by cell, start of each cell in it)."""
+    n = x.shape[0]
+    ncx = max(1, int(box[0] // h))
+    ncy = max(1, int(box[1] // h))
+    cell = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        cx = min(int(x[i, 0] / box[0] * ncx), ncx - 1)
+        cy = min(int(x[i, 1] / box[1] * ncy), ncy - 1)
+        cell[i] = cx * ncy + cy
+    counts = np.zeros(ncx * ncy + 1, dtype=np.int64)
+    for i in range(n):
+        counts[cell[i] + 1] += 1
+    start = np.cumsum(counts)
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        order[fill[cell[i]]] = i
+        fill[cell[i]] += 1
+    return ncx, ncy, order, start
+
+
+@njit(cache=True)
+def lucy_sums(x, v, box, h):
+    """Per-particle kernel sums (N, 4) and the number of pairs with r < h (each counted once).
+
+    ``x`` (N, 2) in ``[0, box)``, ``v`` (N, 2), float64; ``box`` (2,) with both sides > 2h (the
+    minimum image is then unique). Lucy's w with range h (:class:`pyspam.kernels.Lucy`).
+    """
+    n = x.shape[0]
+    w0 = 5.0 / (math.pi * h * h)
+    h2 = h * h
+    lx, ly = box[0], box[1]
+    ncx, ncy, order, start = _cell_list(x, box, h)
+    offx, offy = _neighbour_offsets(ncx), _neighbour_offsets(ncy)
+    # with 3 or more cells a side, the image of a neighbour cell is known from the offset (a
+    # fixed shift); with 2, either image can be the nearest: take the minimum image per pair
+    fixed = ncx >= 3 and ncy >= 3
+    xs = np.empty((n, 2))  # positions in cell order, for memory locality
+    vs = np.empty((n, 2))
+    for a in range(n):
+        xs[a, 0], xs[a, 1] = x[order[a], 0], x[order[a], 1]
+        vs[a, 0], vs[a, 1] = v[order[a], 0], v[order[a], 1]
+    sorted_sums = np.zeros((n, 4))
+    pairs = 0
+    for ci in range(ncx):
+        for cj in range(ncy):
+            a0, a1 = start[ci * ncy + cj], start[ci * ncy + cj + 1]
+            for ox in offx:
+                sx = 0.0
+                if fixed and ci + ox < 0:
+                    sx = -lx
+                elif fixed and ci + ox >= ncx:
+                    sx = lx
+                for oy in offy:
+                    sy = 0.0
+                    if fixed and cj + oy < 0:
+                        sy = -ly
+                    elif fixed and cj + oy >= ncy:
+                        sy = ly
+                    nb = ((ci + ox) % ncx) * ncy + (cj + oy) % ncy
+                    b0, b1 = start[nb], start[nb + 1]
+                    for a in range(a0, a1):
+                        xi, yi = xs[a, 0] - sx, xs[a, 1] - sy
+                        s0 = s1 = s2 = s3 = 0.0
+                        for b in range(b0, b1):
+                            if b == a:
+                                continue
+                            dx = xi - xs[b, 0]
+                            dy = yi - xs[b, 1]
+                            if not fixed:
+                                dx -= lx * np.rint(dx / lx)
+                                dy -= ly * np.rint(dy / ly)
+                            r2 = dx * dx + dy * dy
+                            if r2 < h2:
+                                q = math.sqrt(r2) / h
+                                p = 1.0 - q
+                                w = w0 * (1.0 + 3.0 * q) * p * p * p
+                                vx, vy = vs[b, 0], vs[b, 1]
+                                s0 += w
+                                s1 += w * vx
+                                s2 += w * vy
+                                s3 += w * (vx * vx + vy * vy)
+                                pairs += 1
+                        sorted_sums[a, 0] += s0
+                        sorted_sums[a, 1] += s1
+                        sorted_sums[a, 2] += s2
+                        sorted_sums[a, 3] += s3
+    sums = np.empty((n, 4))
+    for a in range(n):
+        sums[order[a]] = sorted_sums[a]
+    for i in range(n):
+        vx, vy = v[i, 0], v[i, 1]
+        sums[i, 0] += w0
+        sums[i, 1] += w0 * vx
+        sums[i, 2] += w0 * vy
+        sums[i, 3] += w0 * (vx * vx + vy * vy)
+    return sums, pairs // 2
+
+
+@njit(cache=True)
+def grid_sums(x, v, box, h, nx, ny):
+    """Grid kernel sums (4, nx * ny) on points ``(k + 1/2) box/n`` (periodic; every image of a
+    particle within h of a point adds once: box sides > 2h)."""
+    w0 = 5.0 / (math.pi * h * h)
+    h2 = h * h
+    dgx, dgy = box[0] / nx, box[1] / ny
+    rx, ry = int(math.ceil(h / dgx)) + 1, int(math.ceil(h / dgy)) + 1
+    acc = np.zeros((4, nx * ny))
+    for i in range(x.shape[0]):
+        xi, yi = x[i, 0], x[i, 1]
+        vx, vy = v[i, 0], v[i, 1]
+        v2 = vx * vx + vy * vy
+        kx0 = int(math.floor(xi / dgx - 0.5))
+        ky0 = int(math.floor(yi / dgy - 0.5))
+        for a in range(-rx + 1, rx + 1):
+            kx = kx0 + a
+            ddx = xi - (kx + 0.5) * dgx
+            if ddx * ddx >= h2:
+                continue
+            gx = kx % nx
+            for b in range(-ry + 1, ry + 1):
+                ky = ky0 + b
+                ddy = yi - (ky + 0.5) * dgy
+                r2 = ddx * ddx + ddy * ddy
+                if r2 < h2:
+                    q = math.sqrt(r2) / h
+                    p = 1.0 - q
+                    w = w0 * (1.0 + 3.0 * q) * p * p * p
+                    g = gx * ny + ky % ny
+                    acc[0, g] += w
+                    acc[1, g] += w * vx
+                    acc[2, g] += w * vy
+                    acc[3, g] += w * v2
+    return acc
