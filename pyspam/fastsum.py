@@ -173,3 +173,14 @@ def grid_sums(x, v, box, h, nx, ny):
                     acc[2, g] += w * vy
                     acc[3, g] += w * v2
     return acc
+
+
+def warm_up() -> None:
+    """Load (or compile) the compiled functions now, on a tiny state: numba's first call in a
+    process costs 0.2-0.5 s (its cache) or a few seconds (compiling). The pipeline calls this in
+    a background thread while LAMMPS runs (LAMMPS releases the GIL), so the cost is hidden."""
+    x = np.array([[1.0, 1.0], [2.0, 1.5], [7.0, 6.0]])
+    v = np.zeros((3, 2))
+    box = np.array([13.0, 13.0])
+    lucy_sums(x, v, box, 6.0)
+    grid_sums(x, v, box, 6.0, 2, 2)
