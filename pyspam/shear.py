@@ -93,6 +93,7 @@ RESULTS_FILE = "results.h5"
 MELT_DIR = "melt"
 NEIGHBOUR_SKIN = 1.0
 MAX_SIDE = 256
+MIN_RATE = 1e-6  # smallest positive shear rate accepted (Table I goes down to 1e-4)
 FIX_ERGOSTAT = "ergostat"  # the fix external ID in lammps_inputs/shear.in
 DEFAULT_CHUNKS = 20  # checkpoints (and LAMMPS energy checks) per shear run by default
 RUN_FILE = "run.json"  # the parameters of a run, for --resume
@@ -218,6 +219,11 @@ class Shear:
     def __post_init__(self):
         set_ = lambda k, val: object.__setattr__(self, k, val)  # noqa: E731 (frozen dataclass)
         set_("rate", _check_nonnegative("rate", self.rate))
+        if 0.0 < self.rate < MIN_RATE:
+            raise ParameterError("rate", f"0 or at least {MIN_RATE:g} (below that the shear "
+                                 "stress, eta*rate, is lost in the fluid's equilibrium stress "
+                                 "fluctuations in any feasible run, and eta = -Pxy/rate "
+                                 "overflows)", self.rate)
         set_("time", check_positive("time", self.time))
         set_("dt", check_positive("dt", self.dt))
         set_("side", check_int("side", self.side, 1, MAX_SIDE))
@@ -675,7 +681,10 @@ def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, p
 
         if stop is not None:
             stop.on_signal(s.lmp.force_timeout)
-        flip_every = (scene.box_side / (rate * scene.box_side * scene.dt)) if rate > 0 else math.inf
+        # steps between box flips, Lx / (rate Ly dt) (inf without shear, or if it underflows)
+        per_step = rate * scene.dt
+        flip_every = 1.0 / per_step if per_step > 0.0 else math.inf
+
         def interrupted(step: int) -> Interrupted:
             exc = Interrupted(f"interrupted by {stop.describe()} at step {step}",
                               stop.signum or 2, step)

@@ -163,3 +163,50 @@ def test_damaged_dumps(good_dump, tmp_path_factory, capsys, kind, seed):
         assert expect in ("error", "any"), (kind, err)
         assert code == 2 and len(err.strip().splitlines()) == 1 and "dump" in err
         assert not (d / "r.h5").exists()
+
+
+SHEAR_VALID = {"rate": st.floats(0.0, 0.5), "time": st.floats(0.2, 2.0),
+               "dt": st.floats(0.005, 0.02), "side": st.integers(8, 9),
+               "seed": st.integers(0, 10**6), "checkpoint_every": st.floats(0.05, 3.0)}
+
+
+@st.composite
+def shear_parameters(draw):
+    """As :func:`parameters`: half the time all from small valid ranges, else anything."""
+    if draw(st.booleans()):
+        return {k: str(draw(v)) for k, v in SHEAR_VALID.items()}
+    return {k: draw(st.one_of(v.map(str), texts)) for k, v in SHEAR_VALID.items()}
+
+
+@settings(max_examples=10, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(p=shear_parameters())
+def test_shear_parameters(tmp_path_factory, capsys, p):
+    """``pyspam shear`` over its parameters: a complete run with finite eta (or NaN at rate 0)
+    for a valid scene, otherwise a one-line error with exit status 2 and nothing written."""
+    from pyspam.shear import Shear
+
+    try:
+        scene = Shear(rate=float(p["rate"]), time=float(p["time"]), dt=float(p["dt"]),
+                      side=int(p["side"]), seed=int(p["seed"]))
+        scene.chunks(float(p["checkpoint_every"]))
+        valid = scene.steps + scene.melt_steps <= 20000
+        if not valid:
+            return  # a valid but long run: not run here
+    except Exception:
+        valid = False
+    out = tmp_path_factory.mktemp("fuzz-shear") / "run"
+    argv = ["shear", "--rate", p["rate"], "--time", p["time"], "--dt", p["dt"], "--side",
+            p["side"], "--seed", p["seed"], "--checkpoint-every", p["checkpoint_every"],
+            "--quiet", "--out", out]
+    code, stdout, err = run_main(argv, capsys)
+    if valid:
+        assert code == 0, (argv, err)
+        attrs, series = read_results(out / "results.h5")
+        assert attrs["complete"] == 1 and np.all(np.isfinite(series["Pxy"]))
+        assert np.isfinite(attrs["eta"]) or float(p["rate"]) == 0.0
+    else:
+        assert code == 2, (argv, code, err)
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+        assert " must be " in err or "argument" in err
+        assert not out.exists()
