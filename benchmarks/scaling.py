@@ -25,6 +25,9 @@ Prints machine, versions and load, markdown tables, and writes everything to ``-
 Usage::
 
     python benchmarks/scaling.py [--sides 128 256] [--chunk 200] [--repeats 2] [--out FILE]
+                                 [--parts md memory balance pipeline]
+
+(``--repeats`` also repeats the pipeline runs; ``--parts pipeline`` measures only the overhead.)
 """
 
 from __future__ import annotations
@@ -188,6 +191,9 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--out", default="scaling.json")
     ap.add_argument("--skip-md", action="store_true", help="only parts 2-4")
+    ap.add_argument("--parts", nargs="+", default=["md", "memory", "balance", "pipeline"],
+                    choices=["md", "memory", "balance", "pipeline"],
+                    help="which parts to run (default all)")
     ap.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
@@ -200,7 +206,7 @@ def main() -> None:
 
     # 1. throughput, interleaved rounds
     md = []
-    if not args.skip_md:
+    if not args.skip_md and "md" in args.parts:
         for side in args.sides:
             for rep in range(args.repeats):
                 for label, k, t, bal, env in CONFIGS:
@@ -215,7 +221,7 @@ def main() -> None:
 
     # 4. memory of every configuration (short runs: memory does not depend on the load)
     mem = []
-    for side in args.sides:
+    for side in args.sides if "memory" in args.parts else []:
         for label, k, t, bal, env in CONFIGS[:5]:
             r = run_child("md", {"side": side, "nprocs": k, "threads": t, "balance": bal,
                                  "chunk": 20, "frames": 2}, env)
@@ -225,7 +231,7 @@ def main() -> None:
 
     # 2. decomposition balance at t = 0, K ranks (counts only; oversubscribed)
     balance = []
-    for k in (2, 3, 4, 8):
+    for k in (2, 3, 4, 8) if "balance" in args.parts else []:
         for bal in ("none", "static"):
             r = run_child("md", {"side": 128, "nprocs": k, "threads": 1, "balance": bal,
                                  "chunk": 1, "frames": 2})
@@ -236,7 +242,8 @@ def main() -> None:
     info["balance_t0"] = balance
 
     # 3. pipeline overhead on the default scene
-    pipe = [run_child("pipeline", {"nprocs": k}) for k in (1, 2)]
+    pipe = [run_child("pipeline", {"nprocs": k}) for _ in range(args.repeats)
+            for k in (1, 2)] if "pipeline" in args.parts else []
     for p in pipe:
         # the issue's ratio: everything but LAMMPS's `run` commands (wall_md) over wall_md
         p["overhead_ratio"] = (p["wall_total"] - p["wall_md"]) / p["wall_md"]
@@ -248,9 +255,10 @@ def main() -> None:
               f"s, overhead ratio {p['overhead_ratio']:.3f} (strict: "
               f"{p['overhead_ratio_strict']:.3f})", flush=True)
     info["pipeline"] = pipe
-    dump = Path(pipe[0]["run_dir"]) / "trajectory.lammpstrj"
     ks = (2, 3, 4, 8, 16, 32, 64)
-    info["brick_imbalance"] = {str(k): v for k, v in brick_imbalance(dump, ks).items()}
+    info["brick_imbalance"] = ({str(k): v for k, v in brick_imbalance(
+        Path(pipe[0]["run_dir"]) / "trajectory.lammpstrj", ks).items()}
+        if pipe and "balance" in args.parts else {})
     for p in pipe:  # the pipeline runs' directories (dump, restarts) are not needed any more
         shutil.rmtree(Path(p["run_dir"]).parent, ignore_errors=True)
     info["machine"]["load_end"] = os.getloadavg()
@@ -281,28 +289,34 @@ def print_tables(info: dict) -> None:
                       f"{min(base) / min(us):.2f} | "
                       f"{statistics.median(base) / statistics.median(us):.2f} | {apr} | "
                       f"{loads} |")
-    print("\n| N | configuration | peak RSS MB, calling process | rank 0 | LAMMPS per rank |")
-    print("|---|---|---|---|---|")
-    for r in info["memory"]:
-        rank0 = f"{r['rank0_mb']:.0f}" if r["rank0_mb"] else "(same process)"
-        print(f"| {r['N']} | {r['label']} | {r['self_mb']:.0f} | {rank0} | {r['lammps_mb']:.1f} |")
-    print("\n| K ranks | decomposition | atoms per rank at t = 0 | max/mean |")
-    print("|---|---|---|---|")
-    for b in info["balance_t0"]:
-        name = "default brick grid" if b["balance"] == "none" else "rcb (static)"
-        print(f"| {b['K']} | {name} | {b['atoms_per_rank']} | {b['imbalance']:.2f} |")
+    if info["memory"]:
+        print("\n| N | configuration | peak RSS MB, calling process | rank 0 | LAMMPS per rank |")
+        print("|---|---|---|---|---|")
+        for r in info["memory"]:
+            rank0 = f"{r['rank0_mb']:.0f}" if r["rank0_mb"] else "(same process)"
+            print(f"| {r['N']} | {r['label']} | {r['self_mb']:.0f} | {rank0} | "
+                  f"{r['lammps_mb']:.1f} |")
+    if info["balance_t0"]:
+        print("\n| K ranks | decomposition | atoms per rank at t = 0 | max/mean |")
+        print("|---|---|---|---|")
+        for b in info["balance_t0"]:
+            name = "default brick grid" if b["balance"] == "none" else "rcb (static)"
+            print(f"| {b['K']} | {name} | {b['atoms_per_rank']} | {b['imbalance']:.2f} |")
     imb = info["brick_imbalance"]
-    frames = len(next(iter(imb.values())))
-    picks = sorted({0, frames // 8, frames // 4, frames // 2, frames - 1})
-    t = np.linspace(0.0, 2.0, frames)
-    print("\nDefault brick grid, max/mean atoms per rank along the expansion (N = 4096 dump; the "
-          "expansion is self-similar in t/tau):\n")
-    print("| K (grid) | " + " | ".join(f"t/tau = {t[i]:.2f}" for i in picks) + " | mean |")
-    print("|---|" + "---|" * (len(picks) + 1))
-    for k, v in imb.items():
-        px, py = brick_grid(int(k))
-        print(f"| {k} ({px}x{py}) | " + " | ".join(f"{v[i]:.2f}" for i in picks)
-              + f" | {np.mean(v):.2f} |")
+    if imb:
+        frames = len(next(iter(imb.values())))
+        picks = sorted({0, frames // 8, frames // 4, frames // 2, frames - 1})
+        t = np.linspace(0.0, 2.0, frames)
+        print("\nDefault brick grid, max/mean atoms per rank along the expansion (N = 4096 dump; "
+              "the expansion is self-similar in t/tau):\n")
+        print("| K (grid) | " + " | ".join(f"t/tau = {t[i]:.2f}" for i in picks) + " | mean |")
+        print("|---|" + "---|" * (len(picks) + 1))
+        for k, v in imb.items():
+            px, py = brick_grid(int(k))
+            print(f"| {k} ({px}x{py}) | " + " | ".join(f"{v[i]:.2f}" for i in picks)
+                  + f" | {np.mean(v):.2f} |")
+    if not info["pipeline"]:
+        return
     print("\n| pipeline | N | wall_total s | wall_md s | wall_md_setup s | wall_analysis s | "
           "other s | (total - wall_md) / wall_md | LAMMPS loop s (dump writing s) | strict "
           "ratio | peak RSS MB (rank 0) | load |")
@@ -317,7 +331,6 @@ def print_tables(info: dict) -> None:
     print("\nMD cost along the default run (1 rank), us/atom-step per frame interval: first "
           f"{c[0]:.3f}, quarter {c[len(c) // 4]:.3f}, half {c[len(c) // 2]:.3f}, last {c[-1]:.3f}, "
           f"mean {np.mean(c):.3f}")
-
 
 if __name__ == "__main__":
     main()

@@ -149,9 +149,20 @@ def _flag(name: str, options: set[str]) -> str:
     return f"--{flag}" if flag in options else name
 
 
+def check_resume_alone(argv) -> None:
+    """``--resume DIR`` takes the run's parameters from its run.json: refuse any other option
+    (``--quiet`` aside)."""
+    from .errors import ParameterError
+
+    given = [a.split("=")[0] for a in argv if a.startswith("--")
+             and a.split("=")[0] not in ("--resume", "--quiet")]
+    if given:
+        raise ParameterError("--resume", "given alone (the run's parameters are in its run.json)",
+                             " ".join(given))
+
+
 def _run(args, command_line: str, argv) -> int:
     from .kernels import check_positive
-    from .errors import ParameterError
     from .runs import analyze, error_report, expand, resume, summary_table
     from .scenes import FreeExpansion
 
@@ -183,11 +194,7 @@ def _run(args, command_line: str, argv) -> int:
               f"{len(failed)} failed; table in {run_dir / 'validation.csv'}")
         return 1 if failed else 0
     if args.command == "expand" and args.resume is not None:
-        given = [a.split("=")[0] for a in argv if a.startswith("--")
-                 and a.split("=")[0] not in ("--resume", "--quiet")]
-        if given:
-            raise ParameterError("--resume", "given alone (the run's parameters are in its "
-                                 "run.json)", " ".join(given))
+        check_resume_alone(argv)
         report = resume(args.resume, verbose=not args.quiet, command_line=command_line)
         print(f"run directory: {report.run_dir}  (resumed, {report.attrs['method']})")
     elif args.command == "expand":

@@ -61,6 +61,16 @@ def _cell_list(x, box, h):
 
 
 @njit(cache=True)
+def _image_shift(c: int, n: int, length: float) -> float:
+    """Shift of the periodic image of cell ``c`` (one of -1 .. n) of ``n`` cells of a side."""
+    if c < 0:
+        return -length
+    if c >= n:
+        return length
+    return 0.0
+
+
+@njit(cache=True)
 def lucy_sums(x, v, box, h):
     """Per-particle kernel sums (N, 4) and the number of pairs with r < h (each counted once).
 
@@ -87,17 +97,9 @@ def lucy_sums(x, v, box, h):
         for cj in range(ncy):
             a0, a1 = start[ci * ncy + cj], start[ci * ncy + cj + 1]
             for ox in offx:
-                sx = 0.0
-                if fixed and ci + ox < 0:
-                    sx = -lx
-                elif fixed and ci + ox >= ncx:
-                    sx = lx
+                sx = _image_shift(ci + ox, ncx, lx) if fixed else 0.0
                 for oy in offy:
-                    sy = 0.0
-                    if fixed and cj + oy < 0:
-                        sy = -ly
-                    elif fixed and cj + oy >= ncy:
-                        sy = ly
+                    sy = _image_shift(cj + oy, ncy, ly) if fixed else 0.0
                     nb = ((ci + ox) % ncx) * ncy + (cj + oy) % ncy
                     b0, b1 = start[nb], start[nb + 1]
                     for a in range(a0, a1):

@@ -1261,7 +1261,7 @@ def shear_table(rates=TABLE_RATES, *, times=None, out=None, force: bool = False,
 # command line
 
 
-from .cli import _integer, _number  # noqa: E402  (the command line's own argument types)
+from .cli import _integer, _number, check_resume_alone  # noqa: E402  (the command line's own)
 
 
 def add_shear_parser(subparsers) -> argparse.ArgumentParser:
@@ -1301,11 +1301,7 @@ def run_shear_command(args, command_line: str = "", argv=()) -> int:
     """Run ``pyspam shear`` from parsed arguments; raise ParameterError/PyspamError on bad input.
     ``argv`` (the command line's arguments) is checked for options given beside ``--resume``."""
     if args.resume is not None:
-        given = [a.split("=")[0] for a in argv if a.startswith("--")
-                 and a.split("=")[0] not in ("--resume", "--quiet")]
-        if given:
-            raise ParameterError("--resume", "given alone (the run's parameters are in its "
-                                 "run.json)", " ".join(given))
+        check_resume_alone(argv)
         rep = resume_shear(args.resume, verbose=not args.quiet, command_line=command_line)
         if isinstance(rep, ShearReport):
             print(f"run directory: {rep.run_dir}  (resumed)")
