@@ -531,7 +531,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
         ckpt = json.loads(ckpt_file.read_text())
         first = ckpt["frame"] + 1
         rec = {k: list(ckpt[k]) for k in ("step", "pe", "ke", "press")}
-        wall_md = float(ckpt["wall_md"])
+        wall_md = float(ckpt["wall_md"])  # the MD time of the sessions before (all of them)
         if rank0:
             # keep the frames up to the checkpoint's; the resumed dump starts after it (delay)
             reopen_dump(run_dir, n, ckpt["frame"] + 1)
@@ -665,6 +665,9 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
             s.close_dumps()
             if rank0:
                 finalize_dump(run_dir, n)
+    # this session's times (a resumed run's checkpoint carries the MD time of all before it)
+    extra["wall_md_all_sessions"] = wall_md
+    wall_md -= float(ckpt["wall_md"]) if ckpt else 0.0
     wall_setup = time.perf_counter() - t0 - wall_md
     arrays = {k: np.array(val) for k, val in rec.items()}
     return MDResult(step=arrays["step"], pe=arrays["pe"], ke=arrays["ke"], press=arrays["press"],

@@ -187,7 +187,7 @@ def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress, 
     info = {"engine": "lammps", "integrator": "verlet", "pair_style": table.pair_style,
             "method": f"lammps-verlet-{table.name}", **extra, **md.table_error,
             **{k: val for k, val in md.extra.items()
-               if k.startswith(("atoms_per_rank", "peak_rss"))}}
+               if k.startswith(("atoms_per_rank", "peak_rss", "wall_md_all"))}}
     return EngineRun(md.step, md.E_total, md.x_final, md.v_final, md.wall_md, md.wall_setup, info)
 
 

@@ -725,6 +725,8 @@ def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, p
         # the box runs one step ahead (lammps_inputs/shear.in): the tilt at the final time is
         lx = float(box[1][0] - box[0][0])
         tilt = reduce_tilt(float(box[2]) - rate * (box[1][1] - box[0][1]) * scene.dt, lx)
+    wall_all = wall_md  # a resumed run's checkpoint carries the MD time of the sessions before
+    wall_md -= float(ckpt["wall_md"]) if ckpt else 0.0
     wall_setup = time.perf_counter() - t0 - wall_md
     samples = np.array(cb.samples).reshape(-1, len(QUANTITIES))
     return ShearRun(samples=samples, sample_steps=np.array(cb.sample_steps, dtype=np.int64),
@@ -732,7 +734,7 @@ def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, p
                     checkpoint_Pxy_lammps=np.array(ck_pxy), x_final=xf, v_final=vf,
                     tilt_final=tilt, wall_md=wall_md, wall_setup=wall_setup, table_error=terr,
                     lammps_version=version, callback_calls=cb.calls,
-                    extra={"velocity_remaps": cb.remaps})
+                    extra={"velocity_remaps": cb.remaps, "wall_md_all_sessions": wall_all})
 
 
 @dataclass(frozen=True)
@@ -1030,6 +1032,7 @@ def shear(scene: Shear, out=None, *, force: bool = False, dump: bool = False,
              "wall_md": md.wall_md, "wall_md_setup": md.wall_setup,
              "us_per_step": 1e6 * md.wall_md / scene.steps,
              "tilt_final": md.tilt_final, "velocity_remaps": md.extra["velocity_remaps"],
+             "wall_md_all_sessions": md.extra["wall_md_all_sessions"],
              "work_balance": summary["zeta"] / summary["zeta_gauss"] - 1.0
              if summary["zeta_gauss"] else math.nan,
              "complete": True, "resumed": bool(resume)}

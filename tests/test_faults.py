@@ -81,6 +81,10 @@ def test_interrupt_keeps_work_and_resume_is_identical(tmp_path, uninterrupted, e
     attrs, series = read_results(out / "results.h5")
     whole_attrs, whole = read_results(uninterrupted[engine] / "results.h5")
     assert attrs["complete"] == 1 and attrs["resumed"] == 1
+    # times are this session's; the MD time of all sessions is kept beside them
+    assert 0 <= attrs["wall_md_setup"] and attrs["wall_md"] <= attrs["wall_total"]
+    if engine == "lammps":
+        assert attrs["wall_md_all_sessions"] > attrs["wall_md"]
     for key in whole:
         np.testing.assert_array_equal(series[key], whole[key], err_msg=key)
     assert (out / "trajectory.lammpstrj").read_bytes() == \

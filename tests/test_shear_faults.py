@@ -88,6 +88,8 @@ def test_interrupted_shear_keeps_samples_and_resumes_bit_for_bit(tmp_path, whole
     p = run_cli("shear", "--resume", out, "--quiet")
     assert p.returncode == 0, p.stderr
     assert_same_run(out, whole)
+    attrs = read_results(out / "results.h5")[0]
+    assert 0 <= attrs["wall_md_setup"] and attrs["wall_md"] < attrs["wall_md_all_sessions"]
     assert (out / "trajectory.lammpstrj").read_bytes() == \
         (whole / "trajectory.lammpstrj").read_bytes()
 
