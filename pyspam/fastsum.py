@@ -16,7 +16,7 @@ then ``np.bincount`` per field) spends most of its time building and indexing 3.
 these loops touch each pair once, in cache order, and need no pair storage. The numpy version stays
 as :func:`pyspam.analysis.particle_fields_pairs`, the reference the tests compare against.
 Compiled functions are cached on disk (``cache=True``), so only the first call on a machine pays the
-compilation (a few seconds).
+compilation (a few seconds); later processes load the cache on their first call.
 """
 
 from __future__ import annotations
@@ -178,9 +178,11 @@ def grid_sums(x, v, box, h, nx, ny):
 
 
 def warm_up() -> None:
-    """Load (or compile) the compiled functions now, on a tiny state: numba's first call in a
-    process costs 0.2-0.5 s (its cache) or a few seconds (compiling). The pipeline calls this in
-    a background thread while LAMMPS runs (LAMMPS releases the GIL), so the cost is hidden."""
+    """Load (or compile) the compiled functions now, on a tiny state, so that a timing that
+    follows does not include numba's first call in the process (0.1 to 0.5 s loading its cache,
+    a few seconds compiling). Loading them in a background thread during the MD was tried and
+    measured: it cost more than it hid (the thread takes the GIL from the Python between the
+    frame runs), so the pipeline does not."""
     x = np.array([[1.0, 1.0], [2.0, 1.5], [7.0, 6.0]])
     v = np.zeros((3, 2))
     box = np.array([13.0, 13.0])

@@ -9,14 +9,13 @@ import json
 import os
 import platform
 import shlex
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from . import __version__, fastsum
+from . import __version__
 from .analysis import SERIES, analyze_universe, open_dump
 from .errors import LammpsError, OutputExistsError, ParameterError
 from .kernels import Lucy
@@ -331,9 +330,6 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
 
         bar = ProgressBar(total=scene.frames, desc=f"{engine} MD (frames)", unit="frame")
     progress = (lambda k, n: bar.update(k - bar.n)) if bar else None
-    # the analysis's compiled kernels load while the MD runs (LAMMPS releases the GIL)
-    warm = threading.Thread(target=fastsum.warm_up, daemon=True, name="pyspam-warm-up")
-    warm.start()
     try:
         with StopRequest() as stop:
             if engine == "lammps":
@@ -367,7 +363,6 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
                                                  int(reversal), run_dir / "reversal")
         extra["wall_reversal"] = time.perf_counter() - tic
         t1 = time.perf_counter()
-    warm.join()
     try:
         universe = open_dump(run_dir / DUMP_FILE, dt=scene.dt)
         res = analyze_universe(universe, scene.kernel, scene.m, scene.D, scene.grid, scene.tau,

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis import particle_fields_pairs
+from .analysis import particle_fields
 from .errors import ParameterError
 from .kernels import Lucy, check_positive
 
@@ -201,10 +201,8 @@ class FreeExpansion:
     def initial_state(self) -> InitialState:
         """Lattice positions and random velocities with total SPAM energy exactly N * energy."""
         x = self.lattice()
-        # the numpy densities: the compiled ones would load numba here, before the MD, while
-        # the pipeline loads it in the background during the MD (pyspam.fastsum.warm_up)
-        rho = particle_fields_pairs(x - self.box_lo, np.zeros_like(x), self.box_extent,
-                                    self.kernel, self.m, self.tilt)["rho"]
+        rho = particle_fields(x - self.box_lo, np.zeros_like(x), self.box_extent, self.kernel,
+                              self.m, self.tilt)["rho"]
         e_internal = 0.5 * self.D**2 * float(np.sum(rho))
         k_target = self.n * self.energy - e_internal
         if k_target <= 0.0:
