@@ -37,7 +37,7 @@ from pyspam.lammps_engine import LammpsSession, setup_commands
 from pyspam.results import read_results, write_results
 from pyspam.runs import versions
 from pyspam.shear import (QUANTITIES, TABLE_I, Shear, _lammps_run, compare_table_i, fluid_start,
-                          shear, summarize, table_i_row)
+                          measure_sllod_coupling, shear, summarize, table_i_row)
 from pyspam.table import TableSpec
 
 HERE = Path(__file__).resolve().parent
@@ -153,38 +153,6 @@ def run_nvt_sllod(name: str, scene: Shear, out: Path, rerun: bool, kT: float = K
     log(f"  {name}: eta = {attrs['eta']:.4g} +- {attrs['eta_error']:.2g}, kT = {attrs['kT']:.4f},"
         f" momentum jumps {jumps}, {wall:.0f} s")
     return attrs
-
-
-def measure_sllod_coupling(workdir: Path, rate: float = 0.1) -> dict:
-    """The SLLOD coupling alpha in dc_x/dt = F_x/m - alpha eps c_y, measured on an ideal gas
-    (pair_style zero, 400 atoms, 100 steps of 0.001) for LAMMPS's fix nvt/sllod (thermostat
-    switched off by a huge damping time) and for fix nve with the Lees-Edwards box (pyspam's
-    construction without the multiplier). SLLOD is alpha = 1."""
-    workdir = workdir.resolve()
-    workdir.mkdir(parents=True, exist_ok=True)
-    out = {}
-    rng = np.random.default_rng(1)
-    n, side = 400, 20.0
-    x = rng.uniform(0, side, (n, 2))
-    c = rng.standard_normal((n, 2))
-    c -= c.mean(axis=0)
-    v = c.copy()
-    v[:, 0] += rate * x[:, 1]
-    for name, fix in (("nvt/sllod", "fix s all nvt/sllod temp 1 1 1e12"), ("nve", "fix s all nve")):
-        with LammpsSession(workdir) as s:
-            from pyspam.lammps_engine import write_data_file
-            write_data_file(workdir / "ideal.data", x, v, [0, 0], [side, side])
-            s.commands(["units lj", "dimension 2", "boundary p p p", "atom_style atomic",
-                        "atom_modify map array", "read_data ideal.data", "mass 1 1",
-                        "change_box all triclinic", "pair_style zero 1.0", "pair_coeff * *",
-                        "neighbor 0.3 bin", "timestep 0.001",
-                        f"fix d all deform 1 xy erate {rate} remap v", fix, "run 100"])
-            xf, vf = s.atoms_by_id("x"), s.atoms_by_id("v")
-        keep = np.abs(xf[:, 1] - x[:, 1]) < 1.0  # atoms that did not cross the y boundary
-        cx = vf[keep, 0] - rate * xf[keep, 1]
-        alpha = -(cx - c[keep, 0]) / (rate * c[keep, 1] * 0.1)
-        out[name] = float(np.median(alpha))
-    return out
 
 
 def h5_append(path):

@@ -117,9 +117,9 @@ class FastDumpReader(_DumpReader):
         ids = table[:, cols[0]]
         if not np.array_equal(ids, np.rint(ids)):
             raise ValueError(f"frame {ts.frame}: atom ids are not integers")
-        order = np.argsort(ids.astype(np.int64), kind="stable")
-        ts.positions = table[order][:, cols[1:4]].astype(np.float32)
+        rows = table[np.argsort(ids.astype(np.int64), kind="stable")]  # in id order
+        ts.positions = rows[:, cols[1:4]].astype(np.float32)
         ts.positions -= np.array([xlo, ylo, zlo])[None, :]  # to the origin, as the stock reader
         ts.has_velocities = True
-        ts.velocities = table[order][:, cols[4:7]].astype(np.float32)
+        ts.velocities = rows[:, cols[4:7]].astype(np.float32)
         return ts

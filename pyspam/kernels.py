@@ -21,15 +21,24 @@ import numpy as np
 from .errors import ParameterError
 
 
-def check_positive(name: str, value: float) -> float:
-    """Return ``value`` as a float if it is finite and > 0, else raise :class:`ParameterError`."""
+def _check_number(name: str, value, allowed: str, ok) -> float:
     try:
         x = float(value)
     except (TypeError, ValueError):
-        raise ParameterError(name, "a finite number > 0", value) from None
-    if not math.isfinite(x) or x <= 0.0:
-        raise ParameterError(name, "a finite number > 0", value)
+        raise ParameterError(name, allowed, value) from None
+    if not math.isfinite(x) or not ok(x):
+        raise ParameterError(name, allowed, value)
     return x
+
+
+def check_positive(name: str, value: float) -> float:
+    """Return ``value`` as a float if it is finite and > 0, else raise :class:`ParameterError`."""
+    return _check_number(name, value, "a finite number > 0", lambda x: x > 0.0)
+
+
+def check_nonnegative(name: str, value: float) -> float:
+    """Return ``value`` as a float if it is finite and >= 0, else raise :class:`ParameterError`."""
+    return _check_number(name, value, "a finite number >= 0", lambda x: x >= 0.0)
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import LammpsError, ParameterError, SetupError
-from .results import write_json_atomic
+from .results import write_json_atomic, write_npz_atomic
 from .table import LeptonSpec, TableSpec
 
 INPUT_FILE = "in.lammps"
@@ -595,7 +595,8 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
         try:
             s.shared_commands(lines)
             if ckpt is not None and ckpt.get("positions_file"):
-                s.set_positions(np.load(run_dir / ckpt["positions_file"]))
+                with np.load(run_dir / ckpt["positions_file"]) as z:
+                    s.set_positions(z["x"])
             terr = table.measured_error(run_dir) if rank0 else {}
             e0 = ckpt["e0"] if ckpt else None
             guarded = False
@@ -641,12 +642,10 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
                 s.command(f"write_restart {restart}")
                 positions = None
                 if tilt:  # the positions read_restart would round-trip (set_positions)
-                    positions = restart.replace(".restart", ".x.npy")
+                    positions = restart.replace(".restart", ".x.npz")
                     x_now = s.atoms_by_id("x")
                     if rank0:
-                        tmp = run_dir / f".{positions}.tmp.npy"
-                        np.save(tmp, x_now)
-                        os.replace(tmp, run_dir / positions)
+                        write_npz_atomic(run_dir / positions, x=x_now)
                 if rank0:
                     write_json_atomic(ckpt_file, {"frame": frame, "checkpoint_step": step,
                                                   "restart_file": restart, "e0": e0,

@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
@@ -46,6 +47,22 @@ def versions() -> dict:
             "version_mdanalysis": MDAnalysis.__version__, "version_numpy": np.__version__,
             "version_scipy": scipy.__version__, "version_h5py": h5py.__version__,
             "version_python": platform.python_version()}
+
+
+@contextlib.contextmanager
+def progress_bar(verbose: bool, total: int, desc: str, unit: str):
+    """MDAnalysis's progress bar for an engine's loop (closed on leaving the block); yields the
+    ``progress(done, total)`` callback the engines take, or None when not ``verbose``."""
+    if not verbose:
+        yield None
+        return
+    from MDAnalysis.lib.log import ProgressBar
+
+    bar = ProgressBar(total=total, desc=desc, unit=unit)
+    try:
+        yield lambda k, n: bar.update(k - bar.n)
+    finally:
+        bar.close()
 
 
 def new_run_dir(out, force: bool, stem: str, create: bool = True) -> Path:
@@ -324,14 +341,9 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         (run_dir / RESULTS_FILE).unlink(missing_ok=True)  # --force: no stale results remain
     base_attrs = {**scene.parameters(), **options, "np": nprocs, "threads": threads,
                   "balance": balance, "command_line": command_line, **versions()}
-    bar = None
-    if verbose:
-        from MDAnalysis.lib.log import ProgressBar
-
-        bar = ProgressBar(total=scene.frames, desc=f"{engine} MD (frames)", unit="frame")
-    progress = (lambda k, n: bar.update(k - bar.n)) if bar else None
     try:
-        with StopRequest() as stop:
+        with (progress_bar(verbose, scene.frames, f"{engine} MD (frames)", "frame") as progress,
+              StopRequest() as stop):
             if engine == "lammps":
                 md = run_lammps(scene, run_dir, state, pair, progress, resume=resume, stop=stop,
                                 nprocs=nprocs, threads=threads, balance=balance)
@@ -339,8 +351,6 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
                 md = run_numpy(scene, run_dir, state, integrator, progress, resume=resume,
                                stop=stop)
     except (Interrupted, LammpsError, InstabilityError) as exc:
-        if bar is not None:
-            bar.close()
         exc.run_dir = run_dir
         reason = f"{type(exc).__name__}: {exc}"
         try:
@@ -352,8 +362,6 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
             raise Interrupted(f"{exc}; {what}; {_resume_hint(run_dir)}", exc.signum,
                               exc.step) from None
         raise
-    if bar is not None:
-        bar.close()
     t1 = time.perf_counter()
     extra = {}
     if reversal:

@@ -50,8 +50,26 @@ class InitialState:
         return self.box_hi - self.box_lo
 
 
+class ReducedScene:
+    """What every scene shares (a base for frozen dataclasses with the fields ``h``, ``side``,
+    ``m``, ``D``, ``rho0``): Lucy's kernel, N = side^2, pyspam's one system of reduced units."""
+
+    @property
+    def kernel(self) -> Lucy:
+        return Lucy(self.h)
+
+    @property
+    def n(self) -> int:
+        return self.side**2
+
+    def _check_units(self) -> None:
+        if self.m != 1.0 or self.D != 1.0 or self.rho0 != 1.0:
+            raise ParameterError("m, D, rho0", "1 (pyspam's reduced units)",
+                                 (self.m, self.D, self.rho0))
+
+
 @dataclass(frozen=True)
-class FreeExpansion:
+class FreeExpansion(ReducedScene):
     """The confined free expansion of paper Secs. III-IV.
 
     An ``side x side`` square lattice (spacing sqrt(m/rho0) = 1, N = side^2) at the centre of a
@@ -120,19 +138,10 @@ class FreeExpansion:
                 raise ParameterError("grid", f"a spacing in (0, {self.cell_side:g}] (the cell side) "
                                      "or off", self.grid)
             set_("grid", g)
-        if self.m != 1.0 or self.D != 1.0 or self.rho0 != 1.0:
-            raise ParameterError("m, D, rho0", "1 (pyspam's reduced units)", (self.m, self.D, self.rho0))
+        self._check_units()
         if self.dump_every < 1:
             raise ParameterError("frames", f"at most {self.total_steps_requested + 1} for "
                                  f"t-end = {self.t_end:g} tau at dt = {self.dt:g}", self.frames)
-
-    @property
-    def kernel(self) -> Lucy:
-        return Lucy(self.h)
-
-    @property
-    def n(self) -> int:
-        return self.side**2
 
     @property
     def c0(self) -> float:

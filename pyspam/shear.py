@@ -80,13 +80,13 @@ import numpy as np
 from . import results as _results
 from .errors import LammpsError, OutputExistsError, ParameterError
 from .eos import IsomorphicIdealGas
-from .kernels import Lucy, check_positive
+from .kernels import check_nonnegative, check_positive
 from .lammps_engine import LammpsSession, fill_template, setup_commands
 from .numpy_engine import density, wrap_positions
 from .numpy_shear import (ENSEMBLES, VARIANTS, constrained_step_force, gaussian_zeta,
                           reduce_tilt, run_shear, shear_stretch)
 from .results import write_json_atomic, write_npz_atomic, write_results
-from .scenes import check_int
+from .scenes import ReducedScene, check_int
 from .table import TableSpec
 
 RESULTS_FILE = "results.h5"
@@ -155,18 +155,8 @@ def table_i_row(rate: float) -> dict | None:
     return None
 
 
-def _check_nonnegative(name: str, value) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(name, "a finite number >= 0", value) from None
-    if not math.isfinite(x) or x < 0.0:
-        raise ParameterError(name, "a finite number >= 0", value)
-    return x
-
-
 @dataclass(frozen=True)
-class Shear:
+class Shear(ReducedScene):
     """Homogeneous isoenergetic shear of the Lucy fluid (paper Sec. IV, Table I).
 
     Parameters
@@ -218,7 +208,7 @@ class Shear:
 
     def __post_init__(self):
         set_ = lambda k, val: object.__setattr__(self, k, val)  # noqa: E731 (frozen dataclass)
-        set_("rate", _check_nonnegative("rate", self.rate))
+        set_("rate", check_nonnegative("rate", self.rate))
         if 0.0 < self.rate < MIN_RATE:
             raise ParameterError("rate", f"0 or at least {MIN_RATE:g} (below that the shear "
                                  "stress, eta*rate, is lost in the fluid's equilibrium stress "
@@ -230,14 +220,13 @@ class Shear:
         set_("seed", check_int("seed", self.seed, 0))
         set_("energy", check_positive("energy", self.energy))
         set_("h", check_positive("h", self.h))
-        set_("t_melt", _check_nonnegative("t-melt", self.t_melt))
+        set_("t_melt", check_nonnegative("t-melt", self.t_melt))
         set_("blocks", check_int("blocks", self.blocks, 2, 1000))
         if self.ensemble not in ENSEMBLES:
             raise ParameterError("ensemble", f"one of {', '.join(ENSEMBLES)}", self.ensemble)
         if self.variant not in VARIANTS:
             raise ParameterError("variant", f"one of {', '.join(VARIANTS)}", self.variant)
-        if self.m != 1.0 or self.D != 1.0 or self.rho0 != 1.0:
-            raise ParameterError("m, D, rho0", "1 (pyspam's reduced units)", (self.m, self.D, self.rho0))
+        self._check_units()
         need = 2.0 * self.h * shear_stretch(0.5)
         if self.box_side <= need:
             raise ParameterError(
@@ -258,14 +247,7 @@ class Shear:
                                  self.dt)
 
     # ---------------------------------------------------------------- derived numbers
-    @property
-    def kernel(self) -> Lucy:
-        return Lucy(self.h)
-
-    @property
-    def n(self) -> int:
-        return self.side**2
-
+    # (kernel and n from ReducedScene)
     @property
     def box_side(self) -> float:
         return 2.0 * self.side
@@ -373,8 +355,8 @@ class GaussianErgostat:
     second half kick of ``fix nve`` ends on the constrained velocities (scheme of
     :mod:`pyspam.numpy_shear`), and accumulates the per-step pressure tensor, energies and
     multipliers into samples of ``sample_every`` steps. A repeated call at the same step (the
-    set-up of a continued ``run``) puts back the force held by :meth:`hold_force`, or else
-    returns the same external force. :meth:`state` and :meth:`restore` carry it over a restart.
+    set-up of a continued ``run``) puts back the force held by :meth:`hold_force` (which must be
+    called between runs). :meth:`state` and :meth:`restore` carry it over a restart.
     """
 
     def __init__(self, lmp, scene: Shear, rate: float, *, ylo: float = 0.0, ly: float | None = None,
@@ -394,7 +376,6 @@ class GaussianErgostat:
         self.record = record
         self.k_fixed = None
         self.last_step = None
-        self.cached = None
         self.acc = np.zeros(len(QUANTITIES))
         self.count = 0
         self.samples: list[np.ndarray] = []
@@ -472,9 +453,7 @@ class GaussianErgostat:
                 fext[:, :] = 0.0
                 self.held_force = None
                 return
-            fext[:, :2] = self.cached
-            fext[:, 2] = 0.0
-            return
+            raise RuntimeError("GaussianErgostat: a run was set up without hold_force()")
         self.calls += 1
         v = lmp.numpy.extract_atom("v")[:nlocal, :2]
         if self.remap:
@@ -497,7 +476,6 @@ class GaussianErgostat:
                 fe[:, 0] -= (self.coupling - 1.0) * m * rate * c[:, 1]
             fext[:, :2] = fe
             fext[:, 2] = 0.0
-            self.cached = fe
             self.last_step = step
             return
         k_target = self.pe_target - pe if self.ensemble == "isoenergetic" else self.k_fixed
@@ -505,7 +483,6 @@ class GaussianErgostat:
                                                 self.coupling, self.ylo)
         fext[:, :2] = fe
         fext[:, 2] = 0.0
-        self.cached = fe
         self.last_step = step
         if not self.record:
             return
@@ -828,6 +805,40 @@ def run_numpy_shear(scene: Shear, start: ShearStart, steps: int | None = None):
                      skin=NEIGHBOUR_SKIN)
 
 
+def measure_sllod_coupling(workdir, rate: float = 0.1, n: int = 400) -> dict:
+    """The SLLOD coupling alpha in dc_x/dt = F_x/m - alpha eps c_y, measured on an ideal gas
+    (pair_style zero, ``n`` atoms, 100 steps of 0.001) for LAMMPS's fix nvt/sllod (thermostat
+    switched off by a huge damping time) and for fix nve with the Lees-Edwards box (pyspam's
+    construction without the multiplier). SLLOD is alpha = 1; LAMMPS 22 Jul 2025's nvt/sllod
+    gives 2 (the isothermal discrepancy of issue 5, fixed upstream in PR #4781)."""
+    from .lammps_engine import write_data_file
+
+    workdir = Path(workdir).resolve()
+    workdir.mkdir(parents=True, exist_ok=True)
+    out = {}
+    rng = np.random.default_rng(1)
+    side = 20.0
+    x = rng.uniform(0, side, (n, 2))
+    c = rng.standard_normal((n, 2))
+    c -= c.mean(axis=0)
+    v = c.copy()
+    v[:, 0] += rate * x[:, 1]
+    for name, fix in (("nvt/sllod", "fix s all nvt/sllod temp 1 1 1e12"), ("nve", "fix s all nve")):
+        with LammpsSession(workdir) as s:
+            write_data_file(workdir / "ideal.data", x, v, [0, 0], [side, side])
+            s.commands(["units lj", "dimension 2", "boundary p p p", "atom_style atomic",
+                        "atom_modify map array", "read_data ideal.data", "mass 1 1",
+                        "change_box all triclinic", "pair_style zero 1.0", "pair_coeff * *",
+                        "neighbor 0.3 bin", "timestep 0.001",
+                        f"fix d all deform 1 xy erate {rate} remap v", fix, "run 100"])
+            xf, vf = s.atoms_by_id("x"), s.atoms_by_id("v")
+        keep = np.abs(xf[:, 1] - x[:, 1]) < 1.0  # atoms that did not cross the y boundary
+        cx = vf[keep, 0] - rate * xf[keep, 1]
+        alpha = -(cx - c[keep, 0]) / (rate * c[keep, 1] * 0.1)
+        out[name] = float(np.median(alpha))
+    return out
+
+
 # ------------------------------------------------------------------------------------------------
 # analysis
 
@@ -968,7 +979,7 @@ def shear(scene: Shear, out=None, *, force: bool = False, dump: bool = False,
     """
     from .errors import Interrupted
     from .interrupt import StopRequest
-    from .runs import new_run_dir, versions
+    from .runs import new_run_dir, progress_bar, versions
     from .table import LeptonSpec
 
     t0 = time.perf_counter()
@@ -988,14 +999,9 @@ def shear(scene: Shear, out=None, *, force: bool = False, dump: bool = False,
                   "pair_style": pair.pair_style, "neighbour_skin": NEIGHBOUR_SKIN,
                   "checkpoints": chunks, "box_one_step_ahead": True,
                   "command_line": command_line, **versions()}
-    bar = None
-    if verbose:
-        from MDAnalysis.lib.log import ProgressBar
-
-        bar = ProgressBar(total=scene.steps, desc=f"shear eps={scene.rate:g} (steps)", unit="step")
-    progress = (lambda k, n: bar.update(k - bar.n)) if bar else None
     try:
-        with StopRequest() as stop:
+        with (progress_bar(verbose, scene.steps, f"shear eps={scene.rate:g} (steps)", "step")
+              as progress, StopRequest() as stop):
             start = saved_start(scene, run_dir, pair=pair, stop=stop)
             md = run_lammps_shear(scene, run_dir, start, pair=pair, dump=dump, progress=progress,
                                   checkpoints=chunks, stop=stop, save=True,
@@ -1015,9 +1021,6 @@ def shear(scene: Shear, out=None, *, force: bool = False, dump: bool = False,
     except LammpsError as exc:
         exc.run_dir = run_dir
         raise
-    finally:
-        if bar is not None:
-            bar.close()
     summary = summarize(scene, md.samples)
     cmp = compare_table_i(scene, summary)
     e_err = np.abs(md.checkpoint_E_total - scene.e_total) / scene.e_total
@@ -1317,7 +1320,7 @@ def run_shear_command(args, command_line: str = "", argv=()) -> int:
             raise ParameterError("rate", "not given with --table (use --rates)", args.rate)
         rates = args.rates if args.rates else list(TABLE_RATES)
         for r in rates:
-            _check_nonnegative("rates", r)
+            check_nonnegative("rates", r)
         base = Shear(dt=args.dt, side=args.side, seed=args.seed)
         shear_table(rates, times=args.time, out=args.out, force=args.force, base=base,
                     verbose=not args.quiet, command_line=command_line,
@@ -1328,7 +1331,7 @@ def run_shear_command(args, command_line: str = "", argv=()) -> int:
     if args.rate is None:
         raise ParameterError("rate", "given (--rate EPS, a finite number >= 0) unless --table",
                              None)
-    rate = _check_nonnegative("rate", args.rate)
+    rate = check_nonnegative("rate", args.rate)
     scene = Shear(rate=rate, time=default_time(rate) if args.time is None else args.time,
                   dt=args.dt, side=args.side, seed=args.seed)
     rep = shear(scene, args.out, force=args.force, dump=args.dump, verbose=not args.quiet,

@@ -18,7 +18,8 @@ from pyspam.numpy_shear import (lees_edwards_image, reduce_tilt, sheared_pairs,
                                 wrap_lees_edwards)
 from pyspam.results import read_results
 from pyspam.shear import (QUANTITIES, Shear, ShearStart, add_shear_parser, fluid_start,
-                          run_lammps_shear, run_numpy_shear, run_shear_command, shear, summarize)
+                          measure_sllod_coupling, run_lammps_shear, run_numpy_shear,
+                          run_shear_command, shear, summarize)
 from pyspam.table import LeptonSpec
 
 
@@ -275,26 +276,6 @@ def test_lammps_nvt_sllod_doubles_the_sllod_term(tmp_path):
     ideal gas (no forces, thermostat off) the peculiar velocity under nvt/sllod follows
     dc_x/dt = -2 eps c_y, under fix nve with the same Lees-Edwards box -eps c_y (SLLOD). If this
     fails, LAMMPS has changed (upstream PR #4781) and analysis/table1_results.md needs a rerun."""
-    from pyspam.lammps_engine import LammpsSession, write_data_file
-
-    rng = np.random.default_rng(1)
-    n, side, rate = 200, 20.0, 0.1
-    x = rng.uniform(0, side, (n, 2))
-    c = rng.standard_normal((n, 2))
-    v = c.copy()
-    v[:, 0] += rate * x[:, 1]
-    alpha = {}
-    for name, fix in (("nvt/sllod", "fix s all nvt/sllod temp 1 1 1e12"), ("nve", "fix s all nve")):
-        with LammpsSession(tmp_path) as s:
-            write_data_file(tmp_path / "ideal.data", x, v, [0, 0], [side, side])
-            s.commands(["units lj", "dimension 2", "boundary p p p", "atom_style atomic",
-                        "atom_modify map array", "read_data ideal.data", "mass 1 1",
-                        "change_box all triclinic", "pair_style zero 1.0", "pair_coeff * *",
-                        "neighbor 0.3 bin", "timestep 0.001",
-                        f"fix d all deform 1 xy erate {rate} remap v", fix, "run 100"])
-            xf, vf = s.atoms_by_id("x"), s.atoms_by_id("v")
-        keep = np.abs(xf[:, 1] - x[:, 1]) < 1.0
-        dcx = vf[keep, 0] - rate * xf[keep, 1] - c[keep, 0]
-        alpha[name] = float(np.median(-dcx / (rate * c[keep, 1] * 0.1)))
+    alpha = measure_sllod_coupling(tmp_path, rate=0.1, n=200)
     assert alpha["nve"] == pytest.approx(1.0, abs=1e-6)
     assert alpha["nvt/sllod"] == pytest.approx(2.0, abs=1e-6)
