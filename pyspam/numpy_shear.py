@@ -33,14 +33,29 @@ Discrete scheme (shared with the LAMMPS run; velocity Verlet in the lab frame):
    too). With the plain one-step lag (``box_lag=True``) the discrete energy balance is off at
    first order in dt: at eps = 0.1 the multiplier exceeds the shear work by 1.5e-5 (dt = 0.005),
    growing to 1e-3 over 400 time units, against 1e-9 without the lag (measured, N = 81 and 1024);
-3. the Gaussian constraint solved exactly: ``a = v_half + dt/(2m) F - u`` is the peculiar velocity
-   the step would reach without the multiplier, ``c = s a`` with ``s = sqrt(K_target / K(a))`` and
-   ``K_target = E - Phi`` (isoenergetic) or the initial ``K`` (isokinetic), and
-   ``f_ext = -zeta m c``, ``zeta = (2/dt)(1/s - 1)``, which sends ``v`` to ``c + u`` in the second
-   half kick and also enters the next step's first half kick (a velocity-dependent force evaluated
-   at the full step). The total energy is then constant to round-off at every step; ``zeta`` equals
-   the continuous Gaussian multiplier above up to the integrator's O(dt^2) energy fluctuation
-   (both are recorded).
+3. the Gaussian constraint of the second half kick solved exactly: ``a = v_half + dt/(2m) F - u``
+   is the peculiar velocity the step would reach without it, ``c = s a`` with
+   ``s = sqrt(K_target / K(a))``, ``K_target = E - Phi`` (isoenergetic) or the initial ``K``
+   (isokinetic), and ``v = c + u``; the multiplier of this half kick is
+   ``zeta = (2/dt)(1/s - 1)`` (:func:`constrain_full_step`). The total energy is then constant to
+   round-off at every step;
+4. the first half kick of the next step takes its Gaussian force from the state alone:
+   ``f_ext = -zeta_G m c`` with ``zeta_G`` the continuous multiplier above evaluated at the full
+   step (:func:`half_kick_force`).
+
+``zeta`` equals ``zeta_G`` up to the integrator's O(dt^2) energy fluctuation (both are recorded,
+and their agreement is the energy-balance identity of isoenergetic SLLOD that pyspam's shear guards).
+
+Why step 4 does not reuse the constraint's ``zeta`` (the scheme before issue 12 did, with
+``f_ext = -zeta m c`` entering both half kicks): the constraint fixes only the friction of a whole
+step, ``(zeta_n + zeta_{n+1}) dt / 2`` to first order, so a perturbation of ``zeta_n`` is answered
+by the opposite one in ``zeta_{n+1}``: a period-2 mode of the multiplier, with a factor
+``-(1 + zeta dt)`` per step, that grows as ``exp(zeta t)`` for the positive ``zeta`` of a sheared
+fluid. Seeded at O(dt^2), it reached 1e-5 at t = 100, 0.3 at t = 700 and 400 at t = 1150 (N = 144,
+eps = 0.1, ``zeta = 0.017``), while its sample means still cancelled; then the alternating half
+kicks wiped out the velocity correlations and the fluid fell into a state without shear stress
+(eta 0.0013 instead of 0.307 at t = 3000). Taking the first half's multiplier from the state
+leaves the constraint nothing to alternate with.
 
 ``variant="lammps-legacy"`` adds the extra term ``-eps c_y`` to ``dv_x/dt`` that LAMMPS's
 ``fix nvt/sllod`` (legacy integrator, LAMMPS <= 22 Jul 2025) applies to lab-frame velocities: it
@@ -59,11 +74,11 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ParameterError
+from .errors import InstabilityError, ParameterError
 from .kernels import Lucy, check_positive
 from .numpy_engine import neighbour_pairs
 
@@ -77,6 +92,9 @@ __all__ = [
     "shear_forces",
     "peculiar",
     "gaussian_zeta",
+    "half_kick_force",
+    "constrain_full_step",
+    "ShearGuard",
     "ShearRecord",
     "run_shear",
     "VARIANTS",
@@ -297,8 +315,28 @@ def gaussian_zeta(c, f, virial_xy: float, rate: float, m: float, ensemble: str,
     return (float(np.sum(c * np.asarray(f))) - coupling * rate * pk_xy) / two_k
 
 
-def constrained_step_force(v_half, f, x, rate: float, dt: float, m: float, k_target: float,
-                           coupling: float = 1.0, ylo: float = 0.0):
+def half_kick_force(c, f, virial_xy: float, rate: float, m: float, ensemble: str,
+                    coupling: float = 1.0):
+    """The Gaussian force of a first half kick, taken from the state alone (scheme step 4).
+
+    ``f_ext = -zeta m c`` with ``zeta`` the continuous multiplier of the state
+    (:func:`gaussian_zeta`), plus ``-(coupling - 1) m rate c_y`` in x for the legacy variant.
+
+    Returns
+    -------
+    f_ext : ndarray, shape (N, 2)
+    zeta : float
+    """
+    c = np.asarray(c)
+    zeta = gaussian_zeta(c, f, virial_xy, rate, m, ensemble, coupling)
+    f_ext = c * (-zeta * m)
+    if coupling != 1.0:
+        f_ext[:, 0] -= (coupling - 1.0) * m * rate * c[:, 1]
+    return f_ext, zeta
+
+
+def constrain_full_step(v_half, f, x, rate: float, dt: float, m: float, k_target: float,
+                        coupling: float = 1.0, ylo: float = 0.0):
     """Solve the Gaussian constraint of one step exactly (scheme step 3 of the module notes).
 
     Parameters
@@ -319,13 +357,10 @@ def constrained_step_force(v_half, f, x, rate: float, dt: float, m: float, k_tar
 
     Returns
     -------
-    f_ext : ndarray, shape (N, 2)
-        The added force: the second half kick with ``f + f_ext`` gives ``v = c + u``; it equals
-        ``-zeta m c`` (plus ``-(coupling - 1) m rate c_y`` in x for the legacy variant).
     c : ndarray, shape (N, 2)
-        Peculiar velocities at the full step.
+        Peculiar velocities at the full step (the lab velocity is ``c + rate (y - ylo) e_x``).
     zeta : float
-        ``(2/dt)(1/s - 1)``.
+        The multiplier of this second half kick, ``(2/dt)(1/s - 1)``.
     moments : ndarray, shape (2, 2)
         ``sum_i c_i c_i^T`` (for the kinetic pressure tensor, ``m`` times this).
     """
@@ -334,21 +369,121 @@ def constrained_step_force(v_half, f, x, rate: float, dt: float, m: float, k_tar
     u = x[:, 1] - ylo
     u *= rate
     a[:, 0] -= u
-    extra = None
     if coupling != 1.0:  # the legacy extra SLLOD kick -(coupling-1) eps c_y dt/2 on v_x
-        extra = a[:, 1] * (-(coupling - 1.0) * 0.5 * dt * rate)
-        a[:, 0] += extra
+        a[:, 0] += a[:, 1] * (-(coupling - 1.0) * 0.5 * dt * rate)
     g = a.T @ a
     k_a = 0.5 * m * float(g[0, 0] + g[1, 1])
     if not (k_target > 0.0 and k_a > 0.0):
         raise ParameterError("energy", "above the potential energy (the kinetic energy the "
                              "constraint asks for is not positive)", k_target)
     s = math.sqrt(k_target / k_a)
-    f_ext = a * ((2.0 * m / dt) * (s - 1.0))
-    if extra is not None:
-        f_ext[:, 0] += (2.0 * m / dt) * extra
     a *= s
-    return f_ext, a, (2.0 / dt) * (1.0 / s - 1.0), g * (s * s)
+    return a, (2.0 / dt) * (1.0 / s - 1.0), g * (s * s)
+
+
+class ShearGuard:
+    """The invariants of a Gaussian SLLOD run, checked while it goes (issue 12).
+
+    Fed once per step with the full-step state (:meth:`step`), it keeps
+
+    * the **energy-balance identity**: the running ``<zeta>/<zeta_G> - 1``, weighted by
+      ``2K dt`` per step, ``U / W`` with ``U = sum 2K (zeta - zeta_G) dt`` and the shear work
+      ``W = sum 2K zeta_G dt``. For isoenergetic SLLOD ``zeta = zeta_G`` is an identity
+      (``dE/dt = -eps P_xy V - 2 zeta K``), so ``U`` is only the integrator's O(dt^2) energy
+      fluctuation: it fails past :attr:`identity_tol` of ``max(|W|, 0.1 E)`` (the floor keeps
+      the start and rate 0, where ``W`` is near zero, from dividing by it);
+    * the **energy error of one step**, ``K dt (zeta - zeta_G) / E``: what the constraint corrected
+      beyond the Gaussian force. Velocity Verlet at dt = 0.005 gives about 2e-10 here (rms over a
+      sample, N = 144, eps = 0.1, measured); the period-2 mode of the scheme before issue 12 passed
+      1e-5 at about t = 400. It fails past :attr:`step_tol` (rms over a sample);
+    * the **total peculiar momentum** ``|sum m c|``, zero for SLLOD from a zero-sum start
+      (``dP/dt = -zeta P - eps P_y e_x``); round-off keeps it near 1e-11. It fails past
+      :attr:`momentum_tol` of ``sqrt(2 m K)`` (checked only after a zero-sum start: a start that
+      carries momentum on purpose, as a test of one particle may, is not held to it);
+    * finite ``zeta`` and ``K``.
+
+    The first step fed is not counted: it puts the start on the target energy, so its correction
+    is the start's energy error (kept as :attr:`start_correction`), not the integrator's.
+    :meth:`check` (once per sample) returns the first failure as one line, or None.
+    """
+
+    identity_tol = 1e-3
+    step_tol = 1e-5
+    momentum_tol = 1e-6
+    STATE = ("U", "W", "e2", "count", "steps", "start_correction", "step_error_max",
+             "momentum_max", "identity_max", "momentum_checked")
+
+    def __init__(self, e_total: float, dt: float, m: float = 1.0):
+        self.e_total, self.dt, self.m = float(e_total), float(dt), float(m)
+        self.U = self.W = self.e2 = 0.0
+        self.count = self.steps = 0
+        self.start_correction = 0.0
+        self.momentum_checked = True
+        self.step_error_max = self.momentum_max = self.identity_max = 0.0
+        self._bad = None
+
+    def step(self, kinetic: float, zeta: float, zeta_gauss: float, momentum) -> None:
+        """One full step: peculiar kinetic energy, the constraint's and the Gaussian multiplier,
+        the total peculiar momentum (shape (2,))."""
+        if self._bad is None and not (math.isfinite(zeta) and math.isfinite(kinetic)
+                                      and kinetic > 0.0):
+            self._bad = f"the multiplier or the kinetic energy is not finite (zeta {zeta!r}, K {kinetic!r})"
+            return
+        two_k_dt = 2.0 * kinetic * self.dt
+        p = math.hypot(float(momentum[0]), float(momentum[1])) / math.sqrt(self.m * 2.0 * kinetic)
+        self.momentum_max = max(self.momentum_max, p)
+        self.steps += 1
+        if self.steps == 1:
+            self.start_correction = 0.5 * two_k_dt * (zeta - zeta_gauss) / self.e_total
+            self.momentum_checked = p <= self.momentum_tol
+            return
+        self.U += two_k_dt * (zeta - zeta_gauss)
+        self.W += two_k_dt * zeta_gauss
+        e = 0.5 * two_k_dt * (zeta - zeta_gauss) / self.e_total
+        self.e2 += e * e
+        self.count += 1
+
+    @property
+    def identity(self) -> float:
+        """The running ``<zeta>/<zeta_G> - 1`` (``U / max(|W|, 0.1 E)``)."""
+        return self.U / max(abs(self.W), 0.1 * self.e_total)
+
+    def check(self) -> str | None:
+        """Close a sample: the first failed invariant as one line (None if all hold)."""
+        rms = math.sqrt(self.e2 / self.count) if self.count else 0.0
+        self.e2, self.count = 0.0, 0
+        self.step_error_max = max(self.step_error_max, rms)
+        ident = self.identity
+        self.identity_max = max(self.identity_max, abs(ident))
+        if self._bad is not None:
+            return self._bad
+        if not rms <= self.step_tol:
+            return (f"the energy error of a step (rms over a sample) {rms:.1e} > {self.step_tol:g} "
+                    "of the total energy: the integration broke down (try a smaller dt)")
+        if not abs(ident) <= self.identity_tol:
+            return (f"the energy-balance identity <zeta>/<zeta_G> - 1 = {ident:.1e} is past "
+                    f"{self.identity_tol:g}: the multiplier no longer removes the shear work")
+        if self.momentum_checked and not self.momentum_max <= self.momentum_tol:
+            return (f"the total peculiar momentum {self.momentum_max:.1e} sqrt(2mK) is past "
+                    f"{self.momentum_tol:g}: the run left the SLLOD equations")
+        return None
+
+    def state(self) -> dict:
+        return {k: getattr(self, k) for k in self.STATE}
+
+    def restore(self, state: dict) -> None:
+        for k in self.STATE:
+            setattr(self, k, type(getattr(self, k))(state[k]))
+
+    def summary(self) -> dict:
+        """Attributes for ``results.h5``: the tolerances and the largest values seen."""
+        return {"guard_identity_tol": self.identity_tol, "guard_step_tol": self.step_tol,
+                "guard_momentum_tol": self.momentum_tol, "guard_identity_final": self.identity,
+                "guard_identity_max": self.identity_max,
+                "guard_step_error_max": self.step_error_max,
+                "guard_momentum_max": self.momentum_max,
+                "guard_momentum_checked": self.momentum_checked,
+                "guard_start_correction": self.start_correction}
 
 
 @dataclass(frozen=True, eq=False)
@@ -365,6 +500,7 @@ class ShearRecord:
     x, v : final positions (wrapped) and lab velocities, (N, 2)
     tilt : final tilt
     wall : seconds
+    guard : the invariants' tolerances and largest values (:meth:`ShearGuard.summary`)
     """
 
     time: np.ndarray
@@ -378,6 +514,7 @@ class ShearRecord:
     v: np.ndarray
     tilt: float
     wall: float
+    guard: dict = field(default_factory=dict)
 
     @property
     def total(self) -> np.ndarray:
@@ -437,25 +574,24 @@ def run_shear(x0, v0, box, kernel: Lucy, eos, *, rate: float, dt: float, steps: 
     pairs, x_ref, tilt_ref = build(x, tilt0)
     sf = shear_forces(x, box, tilt0, kernel, eos, m, pairs)
     c = peculiar(x, v, rate)
-    zeta0 = gaussian_zeta(c, sf.f, sf.virial[1], rate, m, ensemble, coupling)
-    f_ext = -zeta0 * m * c
-    if coupling != 1.0:
-        f_ext[:, 0] -= (coupling - 1.0) * m * rate * c[:, 1]
+    f_ext, zeta0 = half_kick_force(c, sf.f, sf.virial[1], rate, m, ensemble, coupling)
     k0 = 0.5 * m * float(np.sum(c * c))
     e_target = sf.internal + k0 if energy is None else float(energy)
     n1 = steps + 1
     rec = {k: np.empty(n1) for k in ("internal", "kinetic", "zeta", "zeta_gauss")}
     pk, pphi = np.empty((n1, 3)), np.empty((n1, 3))
 
-    def record(k, c, sf, zeta):
+    def record(k, c, sf, zeta, zeta_gauss):
         pk[k] = m * np.array([np.sum(c[:, 0] ** 2), np.sum(c[:, 0] * c[:, 1]), np.sum(c[:, 1] ** 2)])
         pphi[k] = sf.virial
         rec["internal"][k] = sf.internal
         rec["kinetic"][k] = 0.5 * m * float(np.sum(c * c))
         rec["zeta"][k] = zeta
-        rec["zeta_gauss"][k] = gaussian_zeta(c, sf.f, sf.virial[1], rate, m, ensemble, coupling)
+        rec["zeta_gauss"][k] = zeta_gauss
 
-    record(0, c, sf, zeta0)
+    record(0, c, sf, zeta0, zeta0)
+    guard = ShearGuard(e_target, dt, m)
+    check_every = max(1, int(round(1.0 / dt)))
     for n in range(steps):
         v_half = v + (0.5 * dt / m) * (sf.f + f_ext)
         x = x + dt * v_half
@@ -466,12 +602,20 @@ def run_shear(x0, v0, box, kernel: Lucy, eos, *, rate: float, dt: float, steps: 
             pairs, x_ref, tilt_ref = build(x, tilt_now)
         sf = shear_forces(x, box, tilt_now, kernel, eos, m, pairs)
         k_target = e_target - sf.internal if ensemble == "isoenergetic" else k0
-        f_ext, c, zeta, _ = constrained_step_force(v_half, sf.f, x, rate, dt, m, k_target,
-                                                   coupling)
-        v = v_half + (0.5 * dt / m) * (sf.f + f_ext)
-        record(n + 1, c, sf, zeta)
+        c, zeta, _ = constrain_full_step(v_half, sf.f, x, rate, dt, m, k_target, coupling)
+        v = c.copy()
+        v[:, 0] += rate * x[:, 1]
+        f_ext, zeta_gauss = half_kick_force(c, sf.f, sf.virial[1], rate, m, ensemble, coupling)
+        record(n + 1, c, sf, zeta, zeta_gauss)
+        guard.step(rec["kinetic"][n + 1], zeta, zeta_gauss, m * c.sum(axis=0))
+        if (n + 1) % check_every == 0 or n + 1 == steps:
+            failure = guard.check()
+            if failure is not None:
+                raise InstabilityError(f"shear stopped at t = {(n + 1) * dt:g} (step {n + 1}): "
+                                       f"{failure}", n + 1)
     tilt_end = rate * ly * steps * dt  # the tilt at the final time
     xw, vw = wrap_lees_edwards(x, v, box, tilt_end, rate)
     return ShearRecord(time=dt * np.arange(n1), pk=pk, pphi=pphi, internal=rec["internal"],
                        kinetic=rec["kinetic"], zeta=rec["zeta"], zeta_gauss=rec["zeta_gauss"],
-                       x=xw, v=vw, tilt=tilt_end, wall=time.perf_counter() - t0)
+                       x=xw, v=vw, tilt=tilt_end, wall=time.perf_counter() - t0,
+                       guard=guard.summary())

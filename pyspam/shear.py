@@ -32,11 +32,25 @@ The LAMMPS construction
   are exactly Newton's equations for the lab velocity ``v`` with these images (the term
   ``-eps c_y`` in ``dc_x/dt`` is the convective change of the streaming velocity), so the lab
   velocities are integrated by ``fix nve``.
-* The isoenergetic Gaussian multiplier: ``fix external`` with a Python callback
-  (:class:`GaussianErgostat`) adds ``-zeta m c`` every step, ``zeta`` solved exactly so that
-  PE + N m D^2 w(0)/2 + sum m c^2/2 equals the target after every full step (see
-  :mod:`pyspam.numpy_shear` for the scheme). LAMMPS's energy and virial are tallied every step
-  (``fix ave/time 1 1 1``) so that the callback can read them.
+* The isoenergetic Gaussian multiplier: a Python callback of ``fix external``
+  (:class:`GaussianErgostat`), called after the forces of each step, solves the constraint
+  exactly so that PE + N m D^2 w(0)/2 + sum m c^2/2 equals the target after every full step: it
+  sets the half-step velocities so that ``fix nve``'s second half kick ends on the constrained
+  ``c + u``, and the external force ``-zeta_G m c`` of the *next* first half kick from the state
+  alone (the continuous Gaussian multiplier ``zeta_G``). Scheme and why in
+  :mod:`pyspam.numpy_shear`: until issue 12 the first half kick reused the constraint's ``zeta``,
+  which left the multiplier a period-2 mode growing as ``exp(zeta t)``; past about 1100 time units
+  at eps = 0.1 it wiped out the shear stress (eta 0.0013 instead of 0.307 at t = 3000, exit
+  status 0). LAMMPS's energy and virial are tallied every step (``fix ave/time 1 1 1``) so that
+  the callback can read them.
+* The guard (:class:`pyspam.numpy_shear.ShearGuard`), kept by every run (the melt too): the
+  energy-balance identity ``<zeta>/<zeta_G> - 1`` over the run so far (at most 1e-3), the energy
+  error of a single step (rms over a sample, at most 1e-5 of the total energy) and the total
+  peculiar momentum (at most 1e-6 of sqrt(2mK)), checked once per sample. When one fails, the
+  callback stops LAMMPS after that step, ``results.h5`` is written with ``valid = 0``,
+  ``invalid_reason``, ``invalid_time`` and the samples so far (no eta), and
+  :class:`~pyspam.errors.InstabilityError` says what happened in one line (exit status 1). The
+  tolerances and the largest values seen are stored as ``guard_*`` attributes of every run.
 * LAMMPS's own ``fix nvt/sllod`` (Nose-Hoover) is not used. In this LAMMPS (22 Jul 2025, legacy
   integrator) it subtracts ``eps c_y dt`` from the *lab* ``v_x`` each step, on top of the images:
   the kinetic shear coupling is doubled, ``dc_x/dt = F_x/m - 2 eps c_y`` (measured in
@@ -83,8 +97,8 @@ from .eos import IsomorphicIdealGas
 from .kernels import check_nonnegative, check_positive
 from .lammps_engine import LammpsSession, fill_template, setup_commands
 from .numpy_engine import density, wrap_positions
-from .numpy_shear import (ENSEMBLES, VARIANTS, constrained_step_force, gaussian_zeta,
-                          reduce_tilt, run_shear, shear_stretch)
+from .numpy_shear import (ENSEMBLES, VARIANTS, ShearGuard, constrain_full_step,
+                          half_kick_force, reduce_tilt, run_shear, shear_stretch)
 from .results import write_json_atomic, write_npz_atomic, write_results
 from .scenes import ReducedScene, check_int
 from .table import TableSpec
@@ -389,6 +403,9 @@ class GaussianErgostat:
         self.remaps = 0
         self.remap = remap
         self.held_force = None
+        self.guard = ShearGuard(scene.e_total, scene.dt, scene.m)
+        self.steps_since_check = 0
+        self.failure = None  # (step, one line) once an invariant failed
 
     def _remap_velocities(self, tag, v, nlocal, first: bool) -> None:
         """Lees-Edwards velocity remap from the y image flags: ``v_x -= k rate Ly`` for an atom
@@ -406,7 +423,7 @@ class GaussianErgostat:
         self.image_y[tag] = iy
 
     #: the scalar part of :meth:`state` (the rest are arrays)
-    STATE_SCALARS = ("last_step", "k_fixed", "count", "calls", "remaps")
+    STATE_SCALARS = ("last_step", "k_fixed", "count", "calls", "remaps", "steps_since_check")
 
     def hold_force(self) -> None:
         """Keep LAMMPS's total force (pair + this fix) of the last step, by atom id, for the
@@ -428,6 +445,7 @@ class GaussianErgostat:
         :meth:`hold_force`): the scalars of :data:`STATE_SCALARS`, the accumulators, the samples
         so far, the y image flags (by atom id) and the held force."""
         out = {k: _plain(getattr(self, k)) for k in self.STATE_SCALARS}
+        out["guard"] = self.guard.state()
         out.update(held_force=self.held_force, image_y=self.image_y.copy(), acc=self.acc.copy(),
                    samples=np.array(self.samples).reshape(-1, len(QUANTITIES)),
                    sample_steps=np.array(self.sample_steps, dtype=np.int64))
@@ -438,6 +456,7 @@ class GaussianErgostat:
         checkpoint's step, puts back the held force."""
         for k in self.STATE_SCALARS:
             setattr(self, k, state[k])
+        self.guard.restore(state["guard"])
         self.image_y = np.array(state["image_y"], dtype=np.int64)
         self.acc = np.array(state["acc"], dtype=np.float64)
         self.samples = list(np.asarray(state["samples"], dtype=np.float64))
@@ -470,29 +489,38 @@ class GaussianErgostat:
             c[:, 0] -= rate * (xy[:, 1] - self.ylo)
             if self.k_fixed is None:
                 self.k_fixed = 0.5 * m * float(np.sum(c * c))
-            zeta = gaussian_zeta(c, f, vxy, rate, m, self.ensemble, self.coupling)
-            fe = -zeta * m * c
-            if self.coupling != 1.0:
-                fe[:, 0] -= (self.coupling - 1.0) * m * rate * c[:, 1]
+            fe, _ = half_kick_force(c, f, vxy, rate, m, self.ensemble, self.coupling)
             fext[:, :2] = fe
             fext[:, 2] = 0.0
             self.last_step = step
             return
         k_target = self.pe_target - pe if self.ensemble == "isoenergetic" else self.k_fixed
-        fe, c, zeta, g = constrained_step_force(v, f, xy, rate, self.dt, m, k_target,
-                                                self.coupling, self.ylo)
+        c, zeta, g = constrain_full_step(v, f, xy, rate, self.dt, m, k_target, self.coupling,
+                                         self.ylo)
+        # the next first half kick: the Gaussian force of this state (scheme step 4 of
+        # pyspam.numpy_shear); the second half kick of fix nve must end on c + u, so the half-step
+        # velocity is set to what, with f + fe, gets there
+        fe, zg = half_kick_force(c, f, vxy, rate, m, self.ensemble, self.coupling)
         fext[:, :2] = fe
         fext[:, 2] = 0.0
+        half = 0.5 * self.dt / m
+        v[:, 0] = c[:, 0] + rate * (xy[:, 1] - self.ylo) - half * (f[:, 0] + fe[:, 0])
+        v[:, 1] = c[:, 1] - half * (f[:, 1] + fe[:, 1])
         self.last_step = step
+        kin = 0.5 * m * float(g[0, 0] + g[1, 1])
+        self.guard.step(kin, zeta, zg, m * c.sum(axis=0))
+        self.steps_since_check += 1
+        if self.steps_since_check == self.sample_every:
+            self.steps_since_check = 0
+            failure = self.guard.check()
+            if failure is not None and self.failure is None:
+                self.failure = (int(step), failure)
+                lmp.force_timeout()  # LAMMPS ends the run after this step
         if not self.record:
             return
         n = self.n
         two_k = m * float(g[0, 0] + g[1, 1])
         pk_xy = m * float(g[0, 1])
-        if self.ensemble == "isoenergetic":
-            zg = -rate * (self.coupling * pk_xy + vxy) / two_k
-        else:
-            zg = (float(np.sum(c * f)) - self.coupling * rate * pk_xy) / two_k
         acc = self.acc
         acc[0] += m * g[0, 0] / n
         acc[1] += vxx / n
@@ -588,7 +616,7 @@ def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, p
     ``lammps_remap=True`` leaves the velocity remap to LAMMPS's ``remap v`` (which misses atoms
     wrapped at box flips): only for the study that shows the consequence.
     """
-    from .errors import Interrupted
+    from .errors import InstabilityError, Interrupted
     from .lammps_engine import DUMP_PART, finalize_dump, reopen_dump
 
     run_dir = Path(run_dir).resolve()
@@ -669,6 +697,16 @@ def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, p
             exc.sample_steps = np.array(cb.sample_steps, dtype=np.int64)
             return exc
 
+        def guard_failed() -> InstabilityError:
+            bad_step, what = cb.failure
+            exc = InstabilityError(f"{'melt' if rate == 0.0 and not record else 'shear'} stopped "
+                                   f"at t = {bad_step * scene.dt:g} (step {bad_step}): {what}",
+                                   bad_step)
+            exc.samples = np.array(cb.samples).reshape(-1, len(QUANTITIES))
+            exc.sample_steps = np.array(cb.sample_steps, dtype=np.int64)
+            exc.reason, exc.guard = what, cb.guard.summary()
+            return exc
+
         try:
             for k, end in enumerate(chunk_ends(steps, checkpoints, flip_every)):
                 if end <= done:
@@ -679,6 +717,8 @@ def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, p
                 s.command(f"run {int(end - done)}")
                 wall_md += time.perf_counter() - tic
                 step = int(s.lmp.get_thermo("step"))
+                if cb.failure is not None:  # an invariant failed: the callback stopped LAMMPS
+                    raise guard_failed()
                 if step != end:  # the soft timeout of a signal stopped the run
                     raise interrupted(step)
                 done = step
@@ -711,7 +751,8 @@ def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, p
                     checkpoint_Pxy_lammps=np.array(ck_pxy), x_final=xf, v_final=vf,
                     tilt_final=tilt, wall_md=wall_md, wall_setup=wall_setup, table_error=terr,
                     lammps_version=version, callback_calls=cb.calls,
-                    extra={"velocity_remaps": cb.remaps, "wall_md_all_sessions": wall_all})
+                    extra={"velocity_remaps": cb.remaps, "wall_md_all_sessions": wall_all,
+                           "guard": cb.guard.summary()})
 
 
 @dataclass(frozen=True)
@@ -977,7 +1018,7 @@ def shear(scene: Shear, out=None, *, force: bool = False, dump: bool = False,
     :func:`resume_shear`) continues ``out`` from its last checkpoint (or from the melted start, or
     the beginning, if it got no further) and gives the uninterrupted run's results bit for bit.
     """
-    from .errors import Interrupted
+    from .errors import InstabilityError, Interrupted
     from .interrupt import StopRequest
     from .runs import new_run_dir, progress_bar, versions
     from .table import LeptonSpec
@@ -1018,6 +1059,18 @@ def shear(scene: Shear, out=None, *, force: bool = False, dump: bool = False,
                       force=True)
         raise Interrupted(f"{exc}; {RESULTS_FILE} (incomplete) holds the {len(samples)} samples "
                           f"so far; {_resume_hint(run_dir)}", exc.signum, exc.step) from None
+    except InstabilityError as exc:  # a guarded invariant failed: keep the samples, no eta
+        samples = getattr(exc, "samples", np.zeros((0, len(QUANTITIES))))
+        steps = getattr(exc, "sample_steps", np.zeros(0, dtype=np.int64))
+        attrs = {**base_attrs, **getattr(exc, "guard", {}), "complete": False, "valid": False,
+                 "invalid_reason": getattr(exc, "reason", str(exc)),
+                 "invalid_step": -1 if exc.step is None else int(exc.step),
+                 "invalid_time": math.nan if exc.step is None else exc.step * scene.dt,
+                 "samples_done": len(samples)}
+        write_results(run_dir / RESULTS_FILE, attrs, _sample_series(scene, samples, steps),
+                      force=True)
+        raise InstabilityError(f"{exc}; {RESULTS_FILE} (marked invalid) keeps the "
+                               f"{len(samples)} samples so far", exc.step) from None
     except LammpsError as exc:
         exc.run_dir = run_dir
         raise
@@ -1038,7 +1091,7 @@ def shear(scene: Shear, out=None, *, force: bool = False, dump: bool = False,
              "wall_md_all_sessions": md.extra["wall_md_all_sessions"],
              "work_balance": summary["zeta"] / summary["zeta_gauss"] - 1.0
              if summary["zeta_gauss"] else math.nan,
-             "complete": True, "resumed": bool(resume)}
+             **md.extra["guard"], "complete": True, "valid": True, "resumed": bool(resume)}
     attrs["wall_total"] = time.perf_counter() - t0
     path = write_results(run_dir / RESULTS_FILE, attrs, series, force=True)
     return ShearReport(run_dir, path, attrs, series, summary)
@@ -1053,6 +1106,20 @@ def _read_run(run_dir: Path) -> dict:
     if data.get("scene", {}).get("rate") is None and "table" not in data:
         raise OutputExistsError(f"resume: {str(run_dir)!r} holds no pyspam shear run")
     return data
+
+
+def _refuse_invalid(run_dir: Path) -> None:
+    """A run its guard stopped is not resumed: its last checkpoint leads to the same failure."""
+    from .results import read_results
+
+    path = Path(run_dir) / RESULTS_FILE
+    if path.is_file():
+        attrs = read_results(path)[0]
+        if attrs.get("valid") is not None and not attrs["valid"]:
+            raise OutputExistsError(
+                f"resume: the run in {str(run_dir)!r} was stopped as invalid at t = "
+                f"{attrs.get('invalid_time', math.nan):g} ({attrs.get('invalid_reason', '')}); "
+                "start a new run instead")
 
 
 def _complete(run_dir: Path) -> bool:
@@ -1079,6 +1146,7 @@ def resume_shear(run_dir, *, verbose: bool = False, command_line: str = "", echo
                            checkpoint_every=t.get("checkpoint_every"), echo=echo, resume=True)
     if _complete(run_dir):
         raise OutputExistsError(f"resume: the run in {str(run_dir)!r} is already complete")
+    _refuse_invalid(run_dir)
     scene = Shear.from_arguments(data["scene"])
     opts = data["options"]
     pair = (LeptonSpec if opts["pair"] == "lepton" else TableSpec)(scene.kernel, m=scene.m,
@@ -1106,7 +1174,9 @@ def report_lines(scene: Shear, attrs: dict) -> list[str]:
         lines.append(s)
     lines.append(f"energy error {attrs['energy_error_max']:.1e} (LAMMPS PE + temp/deform KE + self "
                  f"terms vs target); multiplier vs shear work <zeta>/<zeta_gauss> - 1 = "
-                 f"{attrs['work_balance']:.1e}; table error {attrs['table_energy_error']:.1e} energy")
+                 f"{attrs['work_balance']:.1e} (guarded: largest step energy error "
+                 f"{attrs['guard_step_error_max']:.1e}); table error "
+                 f"{attrs['table_energy_error']:.1e} energy")
     lines.append(f"run time:"
                  f" MD {attrs['wall_md']:.1f} s ({attrs['us_per_step']:.0f} us/step), total "
                  f"{attrs['wall_total']:.1f} s")
