@@ -36,8 +36,10 @@ import numpy as np
 from pyspam.lammps_engine import LammpsSession, setup_commands
 from pyspam.results import read_results, write_results
 from pyspam.runs import versions
-from pyspam.shear import (QUANTITIES, TABLE_I, Shear, _lammps_run, compare_table_i, fluid_start,
-                          measure_sllod_coupling, shear, summarize, table_i_row)
+from pyspam.shear import QUANTITIES, SERIES_UNITS, TABLE_I, Shear, table_i_row
+from pyspam.shear_engine import _lammps_run, fluid_start, measure_sllod_coupling
+from pyspam.shear_pipeline import shear
+from pyspam.shear_stats import compare_table_i, summarize
 from pyspam.table import TableSpec
 
 HERE = Path(__file__).resolve().parent
@@ -88,7 +90,7 @@ def _store(name, scene, samples, sample_steps, run_dir, extra):
     series = {"sample_time": np.asarray(sample_steps) * scene.dt}
     for k, qn in enumerate(QUANTITIES):
         series[qn] = samples[:, k]
-    write_results(run_dir / "results.h5", attrs, series, force=True)
+    write_results(run_dir / "results.h5", attrs, series, force=True, units=SERIES_UNITS)
     return attrs
 
 
@@ -396,7 +398,7 @@ def flip_bug_story(out: Path) -> str:
 
 def resummarize(path: Path, a: dict) -> None:
     """Recompute the averages, errors and z-scores from the stored samples with the current
-    :func:`pyspam.shear.summarize` (runs on disk may predate a change of the error estimate)."""
+    :func:`pyspam.shear_stats.summarize` (runs on disk may predate a change of the error estimate)."""
     if not path.exists():
         return
     _, s = read_results(path)
@@ -414,7 +416,7 @@ def resummarize(path: Path, a: dict) -> None:
 
 def blocking(samples, scene) -> str:
     """Standard error of the last-half Pxy for 4, 5, 10, 20, 40 blocks (a blocking analysis)."""
-    from pyspam.shear import block_error
+    from pyspam.shear_stats import block_error
 
     p = samples[:, QUANTITIES.index("Pxy_kin")] + samples[:, QUANTITIES.index("Pxy_pot")]
     h = p[len(p) // 2:]
@@ -510,6 +512,11 @@ def write_report(table, inv, low, wall_script, alpha=None, out=None):
         by = dict(inv)
         lines += discrepancy_text(by, alpha, out)
     lines += lag_section(table, out)
+    lines += ["## Long runs", "",
+              "Runs to the paper's 30000 time units at eps = 0.1 and 3x the lengths above at the "
+              "other rates, and the period-2 mode of the multiplier that broke runs longer than "
+              "about 1100 time units before issue 12: "
+              "[long_shear_results.md](long_shear_results.md) (analysis/long_shear.py).", ""]
     if low:
         lines += ["## Lower rates", ""] + table_md(low) + [""]
         lines += [f"- {cost_line(a, 0.1, us)}" for _, a in low] + [""]

@@ -11,6 +11,7 @@ import argparse
 import shlex
 import sys
 
+from .cli_args import check_resume_alone, integer, number
 from .errors import LammpsError, ParameterError, PyspamError
 
 
@@ -21,22 +22,8 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: {message}\n")
 
 
-def _number(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-
-
-def _integer(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-
-
 def _grid(text: str):
-    return None if text.strip().lower() == "off" else _number(text)
+    return None if text.strip().lower() == "off" else number(text)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,14 +34,14 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Confined free expansion of Hoover and Posch (Secs. III-IV): "
                        "an L x L lattice in a periodic 2L x 2L box, run by LAMMPS, analysed by "
                        "MDAnalysis, results in DIR/results.h5.")
-    e.add_argument("--side", type=_integer, default=64, help="lattice side L, N = L^2 (default 64)")
-    e.add_argument("--h", type=_number, default=6.0, help="Lucy kernel range (default 6)")
-    e.add_argument("--dt", type=_number, default=0.05, help="time step (default 0.05)")
-    e.add_argument("--t-end", type=_number, default=2.0,
+    e.add_argument("--side", type=integer, default=64, help="lattice side L, N = L^2 (default 64)")
+    e.add_argument("--h", type=number, default=6.0, help="Lucy kernel range (default 6)")
+    e.add_argument("--dt", type=number, default=0.05, help="time step (default 0.05)")
+    e.add_argument("--t-end", type=number, default=2.0,
                    help="run length in sound-traversal times tau = 2L/c0 (default 2)")
-    e.add_argument("--frames", type=_integer, default=41,
+    e.add_argument("--frames", type=integer, default=41,
                    help="frames dumped and analysed, t = 0 included (default 41)")
-    e.add_argument("--seed", type=_integer, default=1, help="seed of the random velocities")
+    e.add_argument("--seed", type=integer, default=1, help="seed of the random velocities")
     e.add_argument("--grid", type=_grid, default=1.0, metavar="SPACING|off",
                    help="grid spacing for S_grid, or off (default 1)")
     e.add_argument("--engine", default="lammps", metavar="lammps|numpy",
@@ -66,10 +53,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--cell", default="square", metavar="square|hex",
                    help="periodic cell: square (default) or hex, a 60-degree rhombus whose images "
                    "form a hexagonal lattice (paper Sec. IV)")
-    e.add_argument("--energy", type=_number, default=0.5,
+    e.add_argument("--energy", type=number, default=0.5,
                    help="total energy per particle, self terms included (default 0.5 = rho0 D^2/2; "
                    "larger makes a hot gas)")
-    e.add_argument("--reversal", type=_integer, default=0, metavar="K",
+    e.add_argument("--reversal", type=integer, default=0, metavar="K",
                    help="also check time reversal: K steps out, velocities reversed, K back "
                    "(the paper's accuracy check; reported beside the energy error)")
     e.add_argument("--out", default=None, metavar="DIR",
@@ -78,10 +65,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--resume", default=None, metavar="DIR",
                    help="continue an interrupted run from its last checkpoint (its parameters "
                    "come from DIR/run.json; give no other run options)")
-    e.add_argument("--np", type=_integer, default=1, metavar="K", dest="nprocs",
+    e.add_argument("--np", type=integer, default=1, metavar="K", dest="nprocs",
                    help="run the MD over K MPI ranks (mpiexec, LAMMPS's domain decomposition; "
                    "default 1, in-process)")
-    e.add_argument("--threads", type=_integer, default=1, metavar="T",
+    e.add_argument("--threads", type=integer, default=1, metavar="T",
                    help="OpenMP threads per rank (LAMMPS's /omp styles; default 1)")
     e.add_argument("--balance", default=None, metavar="none|static|dynamic",
                    help="load balance of the ranks: recursive bisection once (static) or also "
@@ -95,15 +82,15 @@ def build_parser() -> argparse.ArgumentParser:
                        description="SPAM densities, energies and entropies of every frame of a "
                        "LAMMPS text dump, written to an HDF5 file.")
     a.add_argument("dump", help="LAMMPS text dump with id, x, y, z, vx, vy, vz in any order")
-    a.add_argument("--h", type=_number, default=6.0, help="Lucy kernel range (default 6)")
-    a.add_argument("--dt", type=_number, default=0.05, help="MD time step of the dump (default 0.05)")
-    a.add_argument("--tau", type=_number, default=None,
+    a.add_argument("--h", type=number, default=6.0, help="Lucy kernel range (default 6)")
+    a.add_argument("--dt", type=number, default=0.05, help="MD time step of the dump (default 0.05)")
+    a.add_argument("--tau", type=number, default=None,
                    help="time unit of t_over_tau (default: box side / c0, that is 2L/c0)")
     a.add_argument("--grid", type=_grid, default=1.0, metavar="SPACING|off",
                    help="grid spacing for S_grid, or off (default 1)")
     a.add_argument("--backend", default="serial", metavar="serial|multiprocessing|dask",
                    help="MDAnalysis backend for the frames (default serial, with a progress bar)")
-    a.add_argument("--workers", type=_integer, default=1,
+    a.add_argument("--workers", type=integer, default=1,
                    help="processes for a parallel backend (default 1)")
     a.add_argument("--out", required=True, metavar="FILE.h5", help="results file to write")
     a.add_argument("--force", action="store_true", help="overwrite an existing results file")
@@ -112,7 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
                          description="One initial state through both engines: forces, "
                          "trajectories, a full expansion, convergence orders and time reversal, "
                          "as a table of checks; exit status 1 if any fails.")
-    val.add_argument("--side", type=_integer, default=16, help="lattice side L (default 16)")
+    val.add_argument("--side", type=integer, default=16, help="lattice side L (default 16)")
     val.add_argument("--out", default=None, metavar="DIR",
                      help="run directory (default: a new runs/validate-L<side>-NNN)")
     val.add_argument("--force", action="store_true", help="overwrite a previous validation")
@@ -125,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     bs.add_argument("--quick", action="store_true", help="small versions (about 10 s)")
     bs.add_argument("--out", required=True, metavar="DIR", help="directory for the report")
     from .accuracy import add_accuracy_parser
-    from .shear import add_shear_parser
+    from .shear_cli import add_shear_parser
 
     add_accuracy_parser(bsub)
     add_shear_parser(sub)
@@ -149,25 +136,13 @@ def _flag(name: str, options: set[str]) -> str:
     return f"--{flag}" if flag in options else name
 
 
-def check_resume_alone(argv) -> None:
-    """``--resume DIR`` takes the run's parameters from its run.json: refuse any other option
-    (``--quiet`` aside)."""
-    from .errors import ParameterError
-
-    given = [a.split("=")[0] for a in argv if a.startswith("--")
-             and a.split("=")[0] not in ("--resume", "--quiet")]
-    if given:
-        raise ParameterError("--resume", "given alone (the run's parameters are in its run.json)",
-                             " ".join(given))
-
-
 def _run(args, command_line: str, argv) -> int:
     from .kernels import check_positive
     from .runs import analyze, error_report, expand, resume, summary_table
     from .scenes import FreeExpansion
 
     if args.command == "shear":
-        from .shear import run_shear_command
+        from .shear_cli import run_shear_command
 
         return run_shear_command(args, command_line, argv)
     if args.command == "bench" and args.study == "accuracy":

@@ -44,7 +44,8 @@ def _attr(value):
     return value
 
 
-def write_results(path, attrs: dict, series: dict, *, force: bool = False) -> Path:
+def write_results(path, attrs: dict, series: dict, *, force: bool = False,
+                  units: dict | None = None) -> Path:
     """Write ``results.h5`` atomically.
 
     Parameters
@@ -56,6 +57,9 @@ def write_results(path, attrs: dict, series: dict, *, force: bool = False) -> Pa
     series : dict of str -> array_like, shape (n_frames,)
     force : bool
         Replace an existing file.
+    units : dict of str -> str, optional
+        The units of the scene's own series (each a ``units`` attribute), beside
+        :data:`SERIES_UNITS`; every series has a units attribute, ``""`` if neither names it.
     """
     path = Path(path)
     if path.exists() and not force:
@@ -73,7 +77,7 @@ def write_results(path, attrs: dict, series: dict, *, force: bool = False) -> Pa
             g = f.create_group("series")
             for k, val in series.items():
                 d = g.create_dataset(k, data=np.asarray(val))
-                d.attrs["units"] = SERIES_UNITS.get(k, "")
+                d.attrs["units"] = (units or {}).get(k, SERIES_UNITS.get(k, ""))
         os.replace(tmp, path)
     finally:
         if tmp.exists():

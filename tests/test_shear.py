@@ -12,14 +12,17 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import pyspam.shear as shear_mod
+import pyspam.shear_pipeline as shear_pipeline
 from pyspam.errors import OutputExistsError, ParameterError
 from pyspam.numpy_shear import (lees_edwards_image, reduce_tilt, sheared_pairs,
                                 wrap_lees_edwards)
 from pyspam.results import read_results
-from pyspam.shear import (QUANTITIES, Shear, ShearStart, add_shear_parser, fluid_start,
-                          measure_sllod_coupling, run_lammps_shear, run_numpy_shear,
-                          run_shear_command, shear, summarize)
+from pyspam.shear import QUANTITIES, Shear, enskog_eta
+from pyspam.shear_cli import add_shear_parser, run_shear_command
+from pyspam.shear_engine import (ShearStart, fluid_start, measure_sllod_coupling,
+                                 run_lammps_shear, run_numpy_shear)
+from pyspam.shear_pipeline import shear
+from pyspam.shear_stats import summarize
 from pyspam.table import LeptonSpec
 
 
@@ -210,7 +213,7 @@ def test_summarize_blocks_and_rate_zero():
     e4 = half.reshape(4, 10).mean(1).std(ddof=1) / 2
     e2 = half.reshape(2, 20).mean(1).std(ddof=1) / math.sqrt(2)
     assert out["kT_error"] == pytest.approx(max(e4, e2))
-    assert shear_mod.enskog_eta(0.375) == pytest.approx(18.6, abs=0.05)  # the paper's 19
+    assert enskog_eta(0.375) == pytest.approx(18.6, abs=0.05)  # the paper's 19
 
 
 @pytest.mark.parametrize("kwargs, name", [
@@ -242,25 +245,26 @@ def test_bad_input_on_the_command_line(tmp_path):
     assert not (tmp_path / "x").exists()  # nothing written before validation
 
 
-def test_cli_one_line_error_exit_2(tmp_path):
-    """Through ``pyspam shear`` once it is wired into pyspam.cli (skipped before)."""
+def test_cli_one_line_error_exit_2(tmp_path, capsys):
+    """Through ``pyspam shear`` (in-process): bad values give one line naming the option, exit
+    status 2, and nothing written."""
     from pyspam import cli
 
-    if "shear" not in cli.build_parser().format_help():
-        pytest.skip("pyspam shear is not wired into pyspam.cli yet")
-    from conftest import run_cli
-
-    for argv in (("--rate", "-1"), ("--rate", "0.1", "--dt", "nan"), ("--rate", "0.1", "--side", "5")):
-        res = run_cli("shear", *argv, "--out", tmp_path / "x", cwd=tmp_path)
-        assert res.returncode == 2, res.stderr
-        assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.stderr
+    for argv, flag in ((("--rate", "-1"), "--rate"), (("--rate", "0.1", "--dt", "nan"), "--dt"),
+                       (("--rate", "0.1", "--side", "5"), "--side")):
+        rc = cli.main(["shear", *argv, "--out", str(tmp_path / "x")])
+        err = capsys.readouterr().err
+        assert rc == 2, err
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+        assert err.startswith(f"pyspam shear: {flag} must be ")
+    assert not (tmp_path / "x").exists()
 
 
 def test_table_in_the_shape_of_table_i(tmp_path):
     """``shear_table`` (``pyspam shear --table``): a row per rate with Table I's values beside ours,
     stored as CSV and markdown."""
     lines = []
-    rows, root = shear_mod.shear_table([0.1, 0.05], times=4.0, out=tmp_path / "t",
+    rows, root = shear_pipeline.shear_table([0.1, 0.05], times=4.0, out=tmp_path / "t",
                                        base=Shear(side=8, t_melt=1.0, blocks=2), echo=lines.append)
     assert [r["eps"] for r in rows] == [0.1, 0.05]
     assert rows[0]["paper_eta"] == 0.307 and rows[1]["paper_Pxy_kin"] == -0.1447

@@ -16,7 +16,8 @@ import pytest
 
 from conftest import run_cli
 from pyspam.results import read_results
-from pyspam.shear import Shear, _lammps_run, chunk_ends, fluid_start
+from pyspam.shear import Shear
+from pyspam.shear_engine import _lammps_run, chunk_ends, fluid_start
 from pyspam.table import TableSpec
 
 #: N = 64, 30000 steps in 30 checkpointed chunks, a box flip every 2000 steps; about 5 s here

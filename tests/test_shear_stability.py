@@ -15,14 +15,16 @@ import math
 import numpy as np
 import pytest
 
-import pyspam.shear as shear_mod
+import pyspam.shear_engine as shear_engine
 from pyspam import cli
 from pyspam.eos import IsomorphicIdealGas
 from pyspam.errors import InstabilityError, OutputExistsError
 from pyspam.numpy_engine import density
 from pyspam.numpy_shear import ShearGuard, half_kick_force, run_shear
 from pyspam.results import read_results
-from pyspam.shear import QUANTITIES, Shear, ShearStart, run_lammps_shear
+from pyspam.shear import QUANTITIES, Shear
+from pyspam.shear_engine import ShearStart, run_lammps_shear
+from pyspam.shear_pipeline import resume_shear
 
 
 def seeded_start(scene: Shear, rate: float, disorder: float = 0.0):
@@ -126,7 +128,7 @@ def test_wrong_multiplier_stops_the_run_invalid(tmp_path, monkeypatch, capsys):
         fe, zeta = half_kick_force(c, f, virial_xy, rate, m, ensemble, coupling)
         return 1.5 * fe, zeta
 
-    monkeypatch.setattr(shear_mod, "half_kick_force", wrong)
+    monkeypatch.setattr(shear_engine, "half_kick_force", wrong)
     out = tmp_path / "run"
     rc = cli.main(["shear", "--rate", "0.1", "--time", "20", "--side", "9", "--out", str(out),
                    "--quiet"])
@@ -140,7 +142,7 @@ def test_wrong_multiplier_stops_the_run_invalid(tmp_path, monkeypatch, capsys):
     assert "eta" not in attrs
     assert len(series["sample_time"]) == attrs["samples_done"] >= 1
     with pytest.raises(OutputExistsError, match="invalid"):
-        shear_mod.resume_shear(out)
+        resume_shear(out)
 
 
 def test_numpy_engine_guard_raises(monkeypatch):

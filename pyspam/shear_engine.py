@@ -1,0 +1,620 @@
+"""Engine layer, shear: the LAMMPS construction of :class:`pyspam.shear.Shear`, its fluid start and
+checkpoints, and the numpy engine's adapter (:func:`run_numpy_shear`).
+
+The LAMMPS construction
+-----------------------
+* Lees-Edwards images: a triclinic box whose xy tilt grows at the engineering rate eps
+  (``fix deform 1 xy erate eps``; flips keep the tilt within half the box). A particle that
+  leaves through the top re-enters at the bottom with ``v_x -= eps Ly``: the callback applies this
+  from the change of the atom's y image flag. Not ``remap v``: LAMMPS applies that remap only when it
+  wraps atoms at re-neighbouring, while a box flip wraps the atoms that crossed since the last
+  re-neighbouring through ``Domain::remap``, which leaves velocities alone. Such an atom keeps a
+  peculiar velocity off by eps Ly (6.4 at eps = 0.1), the Gaussian multiplier then cools everyone
+  else, and the run drifts into a spurious zero-stress ordered state (seen at t = 320 at eps = 0.1
+  before this was fixed; analysis/table1_results.md).
+* The box runs one step ahead: ``fix deform`` sets the tilt at the end of a step, after the
+  forces, so the template starts the tilt at ``eps Ly dt`` and the forces of every step see the
+  box of their own time. With the plain one-step lag the discrete energy balance is off at first
+  order in dt, by an excess that grows during the run (1e-3 of the shear work after 400 time
+  units at eps = 0.1; 4e-8 without it; :mod:`pyspam.numpy_shear`).
+* SLLOD. For planar shear the SLLOD equations for the peculiar velocity ``c = v - eps (y - ylo) e_x``
+  are exactly Newton's equations for the lab velocity ``v`` with these images (the term
+  ``-eps c_y`` in ``dc_x/dt`` is the convective change of the streaming velocity), so the lab
+  velocities are integrated by ``fix nve``.
+* The isoenergetic Gaussian multiplier: a Python callback of ``fix external``
+  (:class:`GaussianErgostat`), called after the forces of each step, solves the constraint
+  exactly so that PE + N m D^2 w(0)/2 + sum m c^2/2 equals the target after every full step: it
+  sets the half-step velocities so that ``fix nve``'s second half kick ends on the constrained
+  ``c + u``, and the external force ``-zeta_G m c`` of the *next* first half kick from the state
+  alone (the continuous Gaussian multiplier ``zeta_G``). Scheme and why in
+  :mod:`pyspam.numpy_shear`: until issue 12 the first half kick reused the constraint's ``zeta``,
+  which left the multiplier a period-2 mode growing as ``exp(zeta t)``; past about 1100 time units
+  at eps = 0.1 it wiped out the shear stress (eta 0.0013 instead of 0.307 at t = 3000, exit
+  status 0). LAMMPS's energy and virial are tallied every step (``fix ave/time 1 1 1``) so that
+  the callback can read them.
+* The guard (:class:`pyspam.numpy_shear.ShearGuard`), kept by every run (the melt too): the
+  energy-balance identity ``<zeta>/<zeta_G> - 1`` over the run so far (at most 1e-3), the energy
+  error of a single step (rms over a sample, at most 1e-5 of the total energy) and the total
+  peculiar momentum (at most 1e-6 of sqrt(2mK)), checked once per sample. When one fails, the
+  callback stops LAMMPS after that step, ``results.h5`` is written with ``valid = 0``,
+  ``invalid_reason``, ``invalid_time`` and the samples so far (no eta), and
+  :class:`~pyspam.errors.InstabilityError` says what happened in one line (exit status 1). The
+  tolerances and the largest values seen are stored as ``guard_*`` attributes of every run.
+* LAMMPS's own ``fix nvt/sllod`` (Nose-Hoover) is not used. In this LAMMPS (22 Jul 2025, legacy
+  integrator) it subtracts ``eps c_y dt`` from the *lab* ``v_x`` each step, on top of the images:
+  the kinetic shear coupling is doubled, ``dc_x/dt = F_x/m - 2 eps c_y`` (measured in
+  ``tests/test_shear.py``; fixed upstream in LAMMPS PR #4781). That is the isothermal discrepancy
+  of issue 5; ``variant="lammps-legacy"`` reproduces it with the Gaussian multiplier.
+
+Fluid start
+-----------
+``side x side`` square lattice with spacing 2 in the periodic ``2 side x 2 side`` box (N/V = 1/4),
+zero-sum Gaussian velocities scaled to the target energy, run ``t_melt`` time units at rate 0 with
+the same isoenergetic construction (so the energy stays exactly the target while the lattice
+melts), then the streaming profile ``eps (y - ylo)`` is added to the velocities.
+
+Checkpoints, interruption, resume
+---------------------------------
+The shear is a sequence of LAMMPS runs (:func:`chunk_ends`), each with its own set-up, and after
+each a checkpoint: a restart file, the callback's state (accumulators, samples, image flags, the
+last step's force and positions) and ``checkpoint.json``. A resumed run repeats the same sequence
+from the last checkpoint, so it is bit-identical to an uninterrupted one. Three things make that
+hold: the set-up of a run puts back the held force (its own pair forces would see the next
+step's box, :meth:`GaussianErgostat.hold_force`); chunk ends keep 3 steps from a box flip (a
+restart does not carry a pending flip); a resumed run puts back the positions (``read_restart``
+round-trips a triclinic box's positions through box units).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .eos import IsomorphicIdealGas
+from .errors import LammpsError
+from .lammps_engine import LammpsSession, fill_template, setup_commands
+from .numpy_engine import density, wrap_positions
+from .numpy_shear import (ShearGuard, constrain_full_step, half_kick_force, reduce_tilt,
+                          run_shear)
+from .results import write_json_atomic, write_npz_atomic
+from .shear import DEFAULT_CHUNKS, NEIGHBOUR_SKIN, QUANTITIES, Shear
+from .table import TableSpec
+
+MELT_DIR = "melt"
+FIX_ERGOSTAT = "ergostat"  # the fix external ID in lammps_inputs/shear.in
+START_FILE = "start.npz"  # the melted fluid start, kept so that a resumed run need not melt again
+CHECKPOINT_FILE = "checkpoint.json"
+#: alternating (restart file, callback state) pairs; checkpoint.json names the last one written
+CHECKPOINT_SETS = (("checkpoint-a.restart", "checkpoint-a.npz"),
+                   ("checkpoint-b.restart", "checkpoint-b.npz"))
+
+
+def _plain(value):
+    """A JSON-ready copy of a scalar (None, int or float; numpy scalars included)."""
+    if value is None:
+        return None
+    return int(value) if isinstance(value, (int, np.integer)) else float(value)
+
+
+class GaussianErgostat:
+    """The ``fix external`` callback: the Gaussian multiplier of SLLOD, solved exactly every step.
+
+    Called by LAMMPS in ``post_force`` with the positions of the new step; the velocities are then
+    the half-step ones and ``f`` holds the pair forces. It sets the external force so that the
+    second half kick of ``fix nve`` ends on the constrained velocities (scheme of
+    :mod:`pyspam.numpy_shear`), and accumulates the per-step pressure tensor, energies and
+    multipliers into samples of ``sample_every`` steps. A repeated call at the same step (the
+    set-up of a continued ``run``) puts back the force held by :meth:`hold_force` (which must be
+    called between runs). :meth:`state` and :meth:`restore` carry it over a restart.
+    """
+
+    def __init__(self, lmp, scene: Shear, rate: float, *, ylo: float = 0.0, ly: float | None = None,
+                 ensemble: str | None = None, record: bool = True, remap: bool = True):
+        self.lmp = lmp
+        ly = scene.box_side if ly is None else ly
+        self.rate = rate
+        self.dt = scene.dt
+        self.m = scene.m
+        self.n = scene.n
+        self.ylo = ylo
+        self.volume = scene.volume
+        self.ensemble = ensemble or scene.ensemble
+        self.coupling = scene.coupling if rate > 0 else 1.0
+        self.pe_target = scene.e_total - scene.e_self  # target of LAMMPS PE + peculiar K
+        self.sample_every = scene.sample_every
+        self.record = record
+        self.k_fixed = None
+        self.last_step = None
+        self.acc = np.zeros(len(QUANTITIES))
+        self.count = 0
+        self.samples: list[np.ndarray] = []
+        self.sample_steps: list[int] = []
+        self.calls = 0
+        self.ly = ly
+        self.img_bits = int(lmp.extract_setting("IMGBITS"))
+        self.img_mask = int(lmp.extract_setting("IMGMASK"))
+        self.img_max = int(lmp.extract_setting("IMGMAX"))
+        self.image_y = np.zeros(scene.n + 1, dtype=np.int64)  # by atom id
+        self.remaps = 0
+        self.remap = remap
+        self.held_force = None
+        self.guard = ShearGuard(scene.e_total, scene.dt, scene.m)
+        self.steps_since_check = 0
+        self.failure = None  # (step, one line) once an invariant failed
+
+    def _remap_velocities(self, tag, v, nlocal, first: bool) -> None:
+        """Lees-Edwards velocity remap from the y image flags: ``v_x -= k rate Ly`` for an atom
+        wrapped ``k`` times upward since the last call (LAMMPS wraps atoms at re-neighbouring and,
+        without touching velocities, at box flips, so ``remap v`` would miss the latter)."""
+        image = self.lmp.numpy.extract_atom("image")[:nlocal].astype(np.int64)
+        iy = ((image >> self.img_bits) & self.img_mask) - self.img_max
+        tag = np.asarray(tag[:nlocal]).reshape(-1)
+        if not first:
+            dk = iy - self.image_y[tag]
+            moved = np.nonzero(dk)[0]
+            if moved.size:
+                v[moved, 0] -= dk[moved] * (self.rate * self.ly)
+                self.remaps += int(np.abs(dk[moved]).sum())
+        self.image_y[tag] = iy
+
+    #: the scalar part of :meth:`state` (the rest are arrays)
+    STATE_SCALARS = ("last_step", "k_fixed", "count", "calls", "remaps", "steps_since_check")
+
+    def hold_force(self) -> None:
+        """Keep LAMMPS's total force (pair + this fix) of the last step, by atom id, for the
+        set-up of the next run (call between runs).
+
+        A run's set-up recomputes the pair forces, but with the box of the *next* step (the box
+        runs one step ahead, ``lammps_inputs/shear_box.in``): wrong for the pairs across the
+        tilted boundary. So the set-up call puts back the held force instead, and the chunked
+        run equals one long run (the neighbour list is rebuilt at the set-up, a round-off
+        difference only)."""
+        nlocal = int(self.lmp.extract_setting("nlocal"))
+        ids = np.asarray(self.lmp.numpy.extract_atom("id")[:nlocal]).reshape(-1)
+        held = np.zeros((self.n + 1, 2))
+        held[ids] = self.lmp.numpy.extract_atom("f")[:nlocal, :2]
+        self.held_force = held
+
+    def state(self) -> dict:
+        """Everything a resumed run needs to continue this callback bit for bit (after
+        :meth:`hold_force`): the scalars of :data:`STATE_SCALARS`, the accumulators, the samples
+        so far, the y image flags (by atom id) and the held force."""
+        out = {k: _plain(getattr(self, k)) for k in self.STATE_SCALARS}
+        out["guard"] = self.guard.state()
+        out.update(held_force=self.held_force, image_y=self.image_y.copy(), acc=self.acc.copy(),
+                   samples=np.array(self.samples).reshape(-1, len(QUANTITIES)),
+                   sample_steps=np.array(self.sample_steps, dtype=np.int64))
+        return out
+
+    def restore(self, state: dict) -> None:
+        """Continue from a :meth:`state`: the next call, the set-up of the resumed run at the
+        checkpoint's step, puts back the held force."""
+        for k in self.STATE_SCALARS:
+            setattr(self, k, state[k])
+        self.guard.restore(state["guard"])
+        self.image_y = np.array(state["image_y"], dtype=np.int64)
+        self.acc = np.array(state["acc"], dtype=np.float64)
+        self.samples = list(np.asarray(state["samples"], dtype=np.float64))
+        self.sample_steps = [int(k) for k in state["sample_steps"]]
+        self.held_force = np.asarray(state["held_force"], dtype=np.float64)
+
+    def __call__(self, caller, step, nlocal, tag, x, fext):
+        lmp = self.lmp
+        if step == self.last_step:  # the set-up of a continued run
+            if self.held_force is not None:
+                ids = np.asarray(tag[:nlocal]).reshape(-1)
+                lmp.numpy.extract_atom("f")[:nlocal, :2] = self.held_force[ids]
+                fext[:, :] = 0.0
+                self.held_force = None
+                return
+            raise RuntimeError("GaussianErgostat: a run was set up without hold_force()")
+        self.calls += 1
+        v = lmp.numpy.extract_atom("v")[:nlocal, :2]
+        if self.remap:
+            self._remap_velocities(tag, v, nlocal, self.last_step is None)
+        f = lmp.numpy.extract_atom("f")[:nlocal, :2]
+        xy = x[:nlocal, :2]
+        pe = float(lmp.extract_compute("thermo_pe", 0, 0))
+        vir = lmp.numpy.extract_compute("virial", 0, 1)
+        vxx, vyy, vxy = (float(vir[0]) * self.volume, float(vir[1]) * self.volume,
+                         float(vir[3]) * self.volume)
+        m, rate = self.m, self.rate
+        if self.last_step is None:  # set-up of the first run: v is a full-step velocity
+            c = np.array(v)
+            c[:, 0] -= rate * (xy[:, 1] - self.ylo)
+            if self.k_fixed is None:
+                self.k_fixed = 0.5 * m * float(np.sum(c * c))
+            fe, _ = half_kick_force(c, f, vxy, rate, m, self.ensemble, self.coupling)
+            fext[:, :2] = fe
+            fext[:, 2] = 0.0
+            self.last_step = step
+            return
+        k_target = self.pe_target - pe if self.ensemble == "isoenergetic" else self.k_fixed
+        c, zeta, g = constrain_full_step(v, f, xy, rate, self.dt, m, k_target, self.coupling,
+                                         self.ylo)
+        # the next first half kick: the Gaussian force of this state (scheme step 4 of
+        # pyspam.numpy_shear); the second half kick of fix nve must end on c + u, so the half-step
+        # velocity is set to what, with f + fe, gets there
+        fe, zg = half_kick_force(c, f, vxy, rate, m, self.ensemble, self.coupling)
+        fext[:, :2] = fe
+        fext[:, 2] = 0.0
+        half = 0.5 * self.dt / m
+        v[:, 0] = c[:, 0] + rate * (xy[:, 1] - self.ylo) - half * (f[:, 0] + fe[:, 0])
+        v[:, 1] = c[:, 1] - half * (f[:, 1] + fe[:, 1])
+        self.last_step = step
+        kin = 0.5 * m * float(g[0, 0] + g[1, 1])
+        self.guard.step(kin, zeta, zg, m * c.sum(axis=0))
+        self.steps_since_check += 1
+        if self.steps_since_check == self.sample_every:
+            self.steps_since_check = 0
+            failure = self.guard.check()
+            if failure is not None and self.failure is None:
+                self.failure = (int(step), failure)
+                lmp.force_timeout()  # LAMMPS ends the run after this step
+        if not self.record:
+            return
+        n = self.n
+        two_k = m * float(g[0, 0] + g[1, 1])
+        pk_xy = m * float(g[0, 1])
+        acc = self.acc
+        acc[0] += m * g[0, 0] / n
+        acc[1] += vxx / n
+        acc[2] += pk_xy / n
+        acc[3] += vxy / n
+        acc[4] += m * g[1, 1] / n
+        acc[5] += vyy / n
+        acc[6] += 0.5 * two_k / (n - 1)
+        acc[7] += 0.5 * two_k
+        acc[8] += pe
+        acc[9] += zeta
+        acc[10] += zg
+        self.count += 1
+        if self.count == self.sample_every:
+            self.samples.append(acc / self.count)
+            self.sample_steps.append(int(step))
+            self.acc = np.zeros(len(QUANTITIES))
+            self.count = 0
+
+
+@dataclass
+class ShearRun:
+    """What a LAMMPS shear run returns.
+
+    ``samples`` (S, len(QUANTITIES)) are means over ``sample_every`` steps ending at
+    ``sample_steps``; ``checkpoints`` hold LAMMPS's own thermo (PE, temp/deform kinetic energy,
+    the P_xy of ``compute pressure`` with ``temp/deform``) at a few steps, an independent check.
+    """
+
+    samples: np.ndarray
+    sample_steps: np.ndarray
+    checkpoint_step: np.ndarray
+    checkpoint_E_total: np.ndarray
+    checkpoint_Pxy_lammps: np.ndarray
+    x_final: np.ndarray
+    v_final: np.ndarray
+    tilt_final: float
+    wall_md: float
+    wall_setup: float
+    table_error: dict
+    lammps_version: str
+    callback_calls: int
+    extra: dict = field(default_factory=dict)
+
+
+def chunk_ends(steps: int, chunks: int, flip_every: float = math.inf) -> np.ndarray:
+    """The last step of each of ``chunks`` nearly equal runs of ``steps`` steps, none of them near
+    a box flip.
+
+    ``fix deform ... flip yes`` decides at the end of a step that the box must flip and flips it
+    during the next one; a restart file does not carry that decision, so a run resumed from such
+    a step would flip one step late. The flips come at the steps ``k`` with
+    ``(k + 1) eps Ly dt`` (the tilt, one step ahead) passing ``(j + 1/2) Lx``: ``flip_every`` is
+    ``Lx / (eps Ly dt)`` steps (inf without shear), and ends within 2 steps of one are moved 3
+    steps earlier."""
+    ends = np.unique(np.linspace(0, steps, min(chunks, steps) + 1).round().astype(np.int64))[1:]
+    if math.isfinite(flip_every):
+        for i, e in enumerate(ends[:-1]):
+            j = math.floor((e + 1) / flip_every - 0.5)  # the flips just before and after e
+            for c in (math.floor((j + 0.5) * flip_every), math.floor((j + 1.5) * flip_every)):
+                if abs(e - c) <= 2:
+                    e = c - 3
+            ends[i] = e
+        ends = np.unique(ends[ends > 0])
+    return ends
+
+
+def _load_checkpoint(run_dir: Path) -> dict:
+    """The last checkpoint of ``run_dir``: ``checkpoint.json`` with the callback's arrays from the
+    state file it names."""
+    ckpt = json.loads((run_dir / CHECKPOINT_FILE).read_text())
+    with np.load(run_dir / ckpt["state_file"]) as z:
+        ckpt["callback"].update({k: z[k] for k in z.files})
+    return ckpt
+
+
+def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, pair,
+                record: bool = True, checkpoints: int = 20, dump_every: int = 0,
+                progress=None, lammps_remap: bool = False, stop=None, save: bool = False,
+                resume: bool = False) -> ShearRun:
+    """One LAMMPS session of the shear template (also the melt, at rate 0).
+
+    The run is split into ``checkpoints`` chunks, each one LAMMPS ``run`` with its own set-up;
+    after each, LAMMPS's own energy and P_xy are read and, with ``save=True``, a checkpoint is
+    written (a restart file, the callback's state in an ``.npz``, then ``checkpoint.json`` naming
+    them; two alternating sets, so a crash while writing leaves the previous one whole).
+    ``resume=True`` continues from ``run_dir``'s checkpoint with the same sequence of chunks, so
+    the result is that of the uninterrupted run bit for bit (``x``, ``v`` then only give N).
+    ``stop`` (:class:`pyspam.interrupt.StopRequest`): a signal makes LAMMPS stop within a step
+    (its soft timeout) and :class:`~pyspam.errors.Interrupted` is raised, carrying the samples
+    so far in ``exc.samples`` (and ``exc.sample_steps``).
+
+    ``lammps_remap=True`` leaves the velocity remap to LAMMPS's ``remap v`` (which misses atoms
+    wrapped at box flips): only for the study that shows the consequence.
+    """
+    from .errors import InstabilityError, Interrupted
+    from .lammps_engine import DUMP_PART, finalize_dump, reopen_dump
+
+    run_dir = Path(run_dir).resolve()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    lo, hi = np.zeros(2), scene.box
+    thermo_every = max(1, steps // max(1, checkpoints))
+    values = {"skin": NEIGHBOUR_SKIN, "dt": scene.dt, "rate": rate, "ergostat": FIX_ERGOSTAT,
+              "thermo_every": thermo_every, "remap": "v" if lammps_remap else "none"}
+    n = scene.n
+    ckpt = _load_checkpoint(run_dir) if resume else None
+    if ckpt is None:
+        lines = (setup_commands(run_dir, x, v, lo, hi, pair)
+                 + fill_template("shear_box", {"tilt0": rate * scene.box_side * scene.dt})
+                 + fill_template("shear", values))
+        ck_step, ck_e, ck_pxy, wall_md, done = [], [], [], 0.0, 0
+    else:
+        pair.prepare(run_dir)
+        lines = ([f"# --- resumed from the checkpoint at step {int(ckpt['step'])} ---"]
+                 + fill_template("resume", {"restart_file": ckpt["restart_file"]})
+                 + fill_template(pair.template, pair.template_values())
+                 + fill_template("shear", values))
+        ck_step, ck_e, ck_pxy = ckpt["ck_step"], ckpt["ck_e"], ckpt["ck_pxy"]
+        wall_md, done = float(ckpt["wall_md"]), int(ckpt["step"])
+        if dump_every:  # keep the frames up to the checkpoint's; the rest is written again
+            reopen_dump(run_dir, n, done // dump_every + 1)
+    with LammpsSession(run_dir, append=resume) as s:
+        version = str(s.lmp.version())
+        s.commands(lines)
+        if dump_every:
+            s.command(f"dump trajectory all custom {int(dump_every)} {DUMP_PART} id x y z vx vy vz")
+            s.command("dump_modify trajectory sort id format float %.17g"
+                      + (f" append yes delay {done + 1}" if resume else ""))
+        terr = pair.measured_error(run_dir)
+        blo, bhi = s.lmp.extract_box()[:2]
+        cb = GaussianErgostat(s.lmp, scene, rate, ylo=float(blo[1]), ly=float(bhi[1] - blo[1]),
+                              record=record, remap=not lammps_remap)
+        if ckpt is not None:
+            cb.restore(ckpt["callback"])
+            s.set_positions(ckpt["callback"]["x_by_id"])
+        s.lmp.set_fix_external_callback(FIX_ERGOSTAT, cb, None)
+
+        def checkpoint():
+            step = int(s.lmp.get_thermo("step"))
+            pe = s.thermo("pe")
+            t_def = float(s.lmp.extract_compute("tdeform", 0, 0))
+            k = t_def * (n - 1)  # temp/deform in 2D: dof = 2N - 2
+            p = s.lmp.numpy.extract_compute("pdeform", 0, 1)
+            ck_step.append(step)
+            ck_e.append(pe + k + scene.e_self)
+            ck_pxy.append(float(p[3]) * scene.volume / n)
+
+        def save_checkpoint(k: int):
+            restart, state_file = CHECKPOINT_SETS[k % 2]
+            s.command(f"write_restart {restart}")
+            state = cb.state()
+            # read_restart maps a triclinic box's atoms to box units and back (the last bits of x
+            # change): keep the positions this run continues from, put back on resume
+            state["x_by_id"] = s.atoms_by_id("x")
+            arrays = {key: state.pop(key) for key in list(state) if isinstance(state[key],
+                                                                               np.ndarray)}
+            write_npz_atomic(run_dir / state_file, **arrays)
+            write_json_atomic(run_dir / CHECKPOINT_FILE, {
+                "step": done, "restart_file": restart, "state_file": state_file,
+                "callback": state, "wall_md": wall_md, "ck_step": ck_step, "ck_e": ck_e,
+                "ck_pxy": ck_pxy})
+
+        if stop is not None:
+            stop.on_signal(s.lmp.force_timeout)
+        # steps between box flips, Lx / (rate Ly dt) (inf without shear, or if it underflows)
+        per_step = rate * scene.dt
+        flip_every = 1.0 / per_step if per_step > 0.0 else math.inf
+
+        def interrupted(step: int) -> Interrupted:
+            exc = Interrupted(f"interrupted by {stop.describe()} at step {step}",
+                              stop.signum or 2, step)
+            exc.samples = np.array(cb.samples).reshape(-1, len(QUANTITIES))
+            exc.sample_steps = np.array(cb.sample_steps, dtype=np.int64)
+            return exc
+
+        def guard_failed() -> InstabilityError:
+            bad_step, what = cb.failure
+            exc = InstabilityError(f"{'melt' if rate == 0.0 and not record else 'shear'} stopped "
+                                   f"at t = {bad_step * scene.dt:g} (step {bad_step}): {what}",
+                                   bad_step)
+            exc.samples = np.array(cb.samples).reshape(-1, len(QUANTITIES))
+            exc.sample_steps = np.array(cb.sample_steps, dtype=np.int64)
+            exc.reason, exc.guard = what, cb.guard.summary()
+            return exc
+
+        try:
+            for k, end in enumerate(chunk_ends(steps, checkpoints, flip_every)):
+                if end <= done:
+                    continue
+                if stop is not None and stop.requested:  # (a signal before LAMMPS was told)
+                    raise interrupted(done)
+                tic = time.perf_counter()
+                s.command(f"run {int(end - done)}")
+                wall_md += time.perf_counter() - tic
+                step = int(s.lmp.get_thermo("step"))
+                if cb.failure is not None:  # an invariant failed: the callback stopped LAMMPS
+                    raise guard_failed()
+                if step != end:  # the soft timeout of a signal stopped the run
+                    raise interrupted(step)
+                done = step
+                checkpoint()
+                cb.hold_force()
+                if save:
+                    save_checkpoint(k)
+                if progress is not None:
+                    progress(done, steps)
+        finally:
+            if stop is not None:
+                stop.remove(s.lmp.force_timeout)
+            if dump_every:
+                s.close_dumps()
+                finalize_dump(run_dir, n)
+        if cb.calls != steps + 1:
+            raise LammpsError(f"LAMMPS error: the ergostat callback ran {cb.calls} times for "
+                              f"{steps} steps (expected {steps + 1})")
+        xf, vf = s.atoms_by_id("x"), s.atoms_by_id("v")
+        box = s.lmp.extract_box()
+        # the box runs one step ahead (lammps_inputs/shear.in): the tilt at the final time is
+        lx = float(box[1][0] - box[0][0])
+        tilt = reduce_tilt(float(box[2]) - rate * (box[1][1] - box[0][1]) * scene.dt, lx)
+    wall_all = wall_md  # a resumed run's checkpoint carries the MD time of the sessions before
+    wall_md -= float(ckpt["wall_md"]) if ckpt else 0.0
+    wall_setup = time.perf_counter() - t0 - wall_md
+    samples = np.array(cb.samples).reshape(-1, len(QUANTITIES))
+    return ShearRun(samples=samples, sample_steps=np.array(cb.sample_steps, dtype=np.int64),
+                    checkpoint_step=np.array(ck_step), checkpoint_E_total=np.array(ck_e),
+                    checkpoint_Pxy_lammps=np.array(ck_pxy), x_final=xf, v_final=vf,
+                    tilt_final=tilt, wall_md=wall_md, wall_setup=wall_setup, table_error=terr,
+                    lammps_version=version, callback_calls=cb.calls,
+                    extra={"velocity_remaps": cb.remaps, "wall_md_all_sessions": wall_all,
+                           "guard": cb.guard.summary()})
+
+
+@dataclass(frozen=True)
+class ShearStart:
+    """The fluid start: positions in ``[0, 2 side)^2`` and lab velocities (peculiar + eps y),
+    with how it was made."""
+
+    x: np.ndarray
+    v: np.ndarray
+    info: dict
+
+
+def fluid_start(scene: Shear, run_dir, *, pair=None, stop=None) -> ShearStart:
+    """Melt the lattice at constant energy (rate 0, ``t_melt``) in LAMMPS, in ``run_dir/melt``;
+    then add the streaming profile ``rate * y`` to the velocities.
+
+    The melt runs the same isoenergetic construction as the shear, so the melted state has total
+    energy ``N * energy`` to round-off in LAMMPS's (table) energy; its exact-Lucy energy differs by
+    at most the table's energy error (both stored).
+    """
+    pair = pair or TableSpec(scene.kernel, m=scene.m, D=scene.D)
+    x, v = scene.lattice_state()
+    t0 = time.perf_counter()
+    info = {"start": "lattice, spacing 2, Gaussian velocities at the target energy"}
+    if scene.melt_steps > 0:
+        melt_scene = replace(scene, ensemble="isoenergetic")
+        r = _lammps_run(melt_scene, Path(run_dir) / MELT_DIR, x, v, rate=0.0,
+                        steps=scene.melt_steps, pair=pair, record=False, checkpoints=1,
+                        stop=stop)
+        x = wrap_positions(r.x_final, scene.box)
+        v = r.v_final - r.v_final.mean(axis=0)
+        info["start"] = (f"lattice, spacing 2, Gaussian velocities, then {scene.t_melt:g} time units"
+                         " at rate 0 and constant total energy")
+        info["melt_energy_error"] = float(abs(r.checkpoint_E_total[-1] - scene.e_total) / scene.e_total)
+    rho = density(x, scene.box, scene.kernel, scene.m)
+    k = 0.5 * scene.m * float(np.sum(v * v))
+    info["start_energy_exact_lucy"] = 0.5 * scene.D**2 * float(np.sum(rho)) + k
+    info["start_kT"] = k / (scene.n - 1)
+    info["wall_melt"] = time.perf_counter() - t0
+    v = v.copy()
+    v[:, 0] += scene.rate * x[:, 1]
+    return ShearStart(x=x, v=v, info=info)
+
+
+def saved_start(scene: Shear, run_dir, *, pair=None, stop=None) -> ShearStart:
+    """:func:`fluid_start`, kept in ``run_dir/start.npz`` (written atomically once the melt is
+    done): a resumed run reads it instead of melting again."""
+    path = Path(run_dir) / START_FILE
+    if path.is_file():
+        with np.load(path) as z:
+            return ShearStart(x=z["x"], v=z["v"], info=json.loads(str(z["info"])))
+    start = fluid_start(scene, run_dir, pair=pair, stop=stop)
+    write_npz_atomic(path, x=start.x, v=start.v, info=json.dumps(start.info))
+    return start
+
+
+def run_lammps_shear(scene: Shear, run_dir, start: ShearStart, *, pair=None, dump: bool = False,
+                     checkpoints: int = DEFAULT_CHUNKS, progress=None, stop=None,
+                     save: bool = False, resume: bool = False) -> ShearRun:
+    """Run the shear in LAMMPS from ``start`` (template ``lammps_inputs/shear.in``).
+
+    Parameters
+    ----------
+    scene : Shear
+    run_dir : path
+        Receives ``in.lammps``, ``log.lammps``, the data and table files (and the dump).
+    start : ShearStart
+    pair : TableSpec or LeptonSpec, optional
+        How LAMMPS evaluates Lucy's potential (default the pyspam table).
+    dump : bool
+        Write ``trajectory.lammpstrj`` every ``sample_every`` steps.
+    checkpoints : int
+        How many times LAMMPS's own energy and P_xy are read (the run is split into that many
+        ``run`` commands); with ``save``, a checkpoint is written after each.
+    stop, save, resume
+        Interruption, checkpoints and resume, as in :func:`_lammps_run`.
+    """
+    pair = pair or TableSpec(scene.kernel, m=scene.m, D=scene.D)
+    return _lammps_run(scene, run_dir, start.x, start.v, rate=scene.rate, steps=scene.steps,
+                       pair=pair, checkpoints=checkpoints,
+                       dump_every=scene.sample_every if dump else 0, progress=progress,
+                       stop=stop, save=save, resume=resume)
+
+
+def run_numpy_shear(scene: Shear, start: ShearStart, steps: int | None = None):
+    """The same scene in the numpy engine (:func:`pyspam.numpy_shear.run_shear`), exact Lucy."""
+    return run_shear(start.x, start.v, scene.box, scene.kernel,
+                     IsomorphicIdealGas(D=scene.D, m=scene.m), rate=scene.rate, dt=scene.dt,
+                     steps=scene.steps if steps is None else steps, energy=scene.e_total,
+                     m=scene.m, ensemble=scene.ensemble, variant=scene.variant,
+                     skin=NEIGHBOUR_SKIN)
+
+
+def measure_sllod_coupling(workdir, rate: float = 0.1, n: int = 400) -> dict:
+    """The SLLOD coupling alpha in dc_x/dt = F_x/m - alpha eps c_y, measured on an ideal gas
+    (pair_style zero, ``n`` atoms, 100 steps of 0.001) for LAMMPS's fix nvt/sllod (thermostat
+    switched off by a huge damping time) and for fix nve with the Lees-Edwards box (pyspam's
+    construction without the multiplier). SLLOD is alpha = 1; LAMMPS 22 Jul 2025's nvt/sllod
+    gives 2 (the isothermal discrepancy of issue 5, fixed upstream in PR #4781)."""
+    from .lammps_engine import write_data_file
+
+    workdir = Path(workdir).resolve()
+    workdir.mkdir(parents=True, exist_ok=True)
+    out = {}
+    rng = np.random.default_rng(1)
+    side = 20.0
+    x = rng.uniform(0, side, (n, 2))
+    c = rng.standard_normal((n, 2))
+    c -= c.mean(axis=0)
+    v = c.copy()
+    v[:, 0] += rate * x[:, 1]
+    for name, fix in (("nvt/sllod", "fix s all nvt/sllod temp 1 1 1e12"), ("nve", "fix s all nve")):
+        with LammpsSession(workdir) as s:
+            write_data_file(workdir / "ideal.data", x, v, [0, 0], [side, side])
+            s.commands(["units lj", "dimension 2", "boundary p p p", "atom_style atomic",
+                        "atom_modify map array", "read_data ideal.data", "mass 1 1",
+                        "change_box all triclinic", "pair_style zero 1.0", "pair_coeff * *",
+                        "neighbor 0.3 bin", "timestep 0.001",
+                        f"fix d all deform 1 xy erate {rate} remap v", fix, "run 100"])
+            xf, vf = s.atoms_by_id("x"), s.atoms_by_id("v")
+        keep = np.abs(xf[:, 1] - x[:, 1]) < 1.0  # atoms that did not cross the y boundary
+        cx = vf[keep, 0] - rate * xf[keep, 1]
+        alpha = -(cx - c[keep, 0]) / (rate * c[keep, 1] * 0.1)
+        out[name] = float(np.median(alpha))
+    return out
