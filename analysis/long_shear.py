@@ -25,6 +25,8 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from table1 import table_md
 
 from pyspam.results import read_results
@@ -70,10 +72,21 @@ def get(out: Path, rate: float, t: float) -> dict:
         print(f"running eps = {rate:g} to t = {t:g} in {run_dir}", flush=True)
         shear(replace(Shear(), rate=rate, time=t), run_dir, force=True, verbose=True,
               command_line=f"pyspam shear --rate {rate:g} --time {t:g} --out {run_dir}")
-    attrs = dict(read_results(path)[0])
-    if not attrs.get("valid", False) or not attrs.get("complete", False):
+    attrs, series = read_results(path)
+    attrs = dict(attrs)
+    # a run made before the guard existed has no valid flag: it must be complete, and its
+    # identity is checked from the series below like every other run's
+    if not attrs.get("complete", False) or not attrs.get("valid", True):
         raise SystemExit(f"{path}: not a complete valid run ({attrs.get('invalid_reason', '')})")
+    attrs["identity_whole_run"] = whole_run_identity(series)
     return attrs
+
+
+def whole_run_identity(series) -> float:
+    """<zeta>/<zeta_G> - 1 over the whole run from the stored per-sample means, weighted by 2K
+    (the guard's definition; an independent check of what the guard kept during the run)."""
+    k, z, zg = (np.asarray(series[q], dtype=np.float64) for q in ("K", "zeta", "zeta_gauss"))
+    return float(np.sum(k * z) / np.sum(k * zg) - 1.0)
 
 
 def report(rows: list[dict]) -> list[str]:
@@ -106,17 +119,20 @@ def report(rows: list[dict]) -> list[str]:
     lines += ["", "## Runs with the fixed scheme", ""]
     lines += table_md([("", r) for r in rows])
     lines += ["", "The identity and the guard of each run: <zeta>/<zeta_G> - 1 over the averaged "
-              "half (`work_balance`) and over the whole run (`guard_identity_final`, weighted by "
-              "2K dt), the largest energy error of a step (rms over a sample) and LAMMPS's own "
+              "half (`work_balance`) and over the whole run (from the stored samples, weighted by "
+              "2K as the guard does), the largest energy error of a step (rms over a sample, "
+              "kept by the guard) and LAMMPS's own "
               f"energy error at the checkpoints. The issue asks |identity| < {IDENTITY_GOAL:g}.",
               "",
               "| eps | time | identity, last half | identity, whole run | largest step energy "
               "error | energy error (LAMMPS) | us/step |", "|---|---|---|---|---|---|---|"]
     for a in rows:
+        step = (f"{a['guard_step_error_max']:.1e}" if "guard_step_error_max" in a
+                else "(run made before the guard)")
         lines.append(f"| {a['rate']:g} | {a['time']:g} | {a['work_balance']:.1e} | "
-                     f"{a['guard_identity_final']:.1e} | {a['guard_step_error_max']:.1e} | "
+                     f"{a['identity_whole_run']:.1e} | {step} | "
                      f"{a['energy_error_max']:.1e} | {a['us_per_step']:.0f} |")
-    worst = max(max(abs(a["work_balance"]), abs(a["guard_identity_final"])) for a in rows)
+    worst = max(max(abs(a["work_balance"]), abs(a["identity_whole_run"])) for a in rows)
     lines += ["", f"Largest |identity| over these runs: {worst:.1e} "
               f"({'within' if worst < IDENTITY_GOAL else 'NOT within'} {IDENTITY_GOAL:g})."]
     return lines
@@ -132,7 +148,7 @@ def main(argv=None) -> int:
     lines = report(rows)
     (HERE / "long_shear_results.md").write_text("\n".join(lines) + "\n")
     keys = ["rate", "time", "eta", "eta_error", "eta_z", "kT", "Pxx_kin", "Pxx_pot", "Pxy_kin",
-            "Pxy_pot", "Pyy_kin", "Pyy_pot", "work_balance", "guard_identity_final",
+            "Pxy_pot", "Pyy_kin", "Pyy_pot", "work_balance", "identity_whole_run",
             "guard_step_error_max", "energy_error_max", "wall_md", "us_per_step"]
     with open(HERE / "long_shear_results.csv", "w", newline="") as fh:
         w = csv.writer(fh)

@@ -48,6 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import LammpsError, OutputExistsError, ParameterError
+from .space import Box
 from .kernels import Lucy, check_positive
 from .scenes import FreeExpansion, check_int
 
@@ -285,7 +286,7 @@ def _short(exc: BaseException) -> str:
 
 
 def _min_image(dx, box):
-    return dx - box * np.floor(dx / box + 0.5)
+    return Box(box).minimum_image(dx)
 
 
 def max_distance(Xa, Xb, box) -> float:

@@ -3,7 +3,8 @@
 Per frame, with Lucy's weight ``w`` (paper Secs. II and IV; sums include the self term ``j = i``)::
 
     rho_i   = m sum_j w_ij                          smooth-particle density
-    e_i     = (D^2 / 2m) rho_i                      internal energy per mass, P = (D^2/2m) rho^2
+    e_i     = e(rho_i)                              internal energy per mass from the equation of
+                                                    state; (D^2/2m) rho_i for the paper's P = (D^2/2m) rho^2
     <v>_i   = sum_j m w_ij v_j / rho_i              local mean velocity
     <v^2>_i = sum_j m w_ij v_j.v_j / rho_i
     S_lab   = mean_i ln[(e_i + v_i^2/2) / rho_i]                       (per particle, units of k)
@@ -37,8 +38,10 @@ from MDAnalysis.analysis.results import ResultsGroup
 from scipy.spatial import cKDTree
 
 from .dump import FastDumpReader
+from .eos import EquationOfState, IsomorphicIdealGas
 from .errors import DumpError, ParameterError, PyspamError
 from .fastsum import grid_sums, lucy_sums
+from .space import Box
 from .kernels import Lucy
 
 #: per-frame quantities written as the ``series`` group of results.h5 (an interface: keep names)
@@ -46,11 +49,14 @@ SERIES = ("step", "time", "t_over_tau", "S_lab", "S_lag", "S_grid", "S_gibbs", "
           "E_internal", "K_lab", "K_comoving", "pairs_per_particle", "energy_error")
 
 
+def default_eos(m: float = 1.0, eos: EquationOfState | None = None) -> EquationOfState:
+    """``eos``, or the paper's gas P = (D^2/2m) rho^2 with D = 1 and mass ``m`` if None."""
+    return IsomorphicIdealGas(D=1.0, m=m) if eos is None else eos
+
+
 def wrap(x, box):
-    """Positions wrapped into ``[0, box)`` (``(-1e-17) % L == L`` in floating point is mended)."""
-    x = np.mod(np.asarray(x, dtype=np.float64), box)
-    x[x >= box] = 0.0
-    return x
+    """Positions wrapped into ``[0, box)`` (:meth:`pyspam.space.Box.wrap`)."""
+    return Box(box).wrap(x)
 
 
 def check_box(box, h: float) -> np.ndarray:
@@ -82,8 +88,7 @@ def particle_pairs(x, box, cutoff: float):
     tree = cKDTree(x, leafsize=64, boxsize=box, balanced_tree=False, compact_nodes=False)
     pairs = tree.query_pairs(cutoff, output_type="ndarray")
     i, j = pairs[:, 0], pairs[:, 1]
-    dx = x[i] - x[j]
-    dx -= box * np.rint(dx / box)
+    dx = Box(box).minimum_image(x[i] - x[j])
     r = np.sqrt(np.einsum("ij,ij->i", dx, dx))
     keep = r < cutoff
     return i[keep], j[keep], dx[keep], r[keep]
@@ -168,7 +173,7 @@ def particle_fields(x, v, box, kernel: Lucy, m: float = 1.0, tilt: float = 0.0):
     box = check_box(box, kernel.h)
     x = np.ascontiguousarray(wrap(x, box))
     v = np.ascontiguousarray(np.asarray(v, dtype=np.float64)[:, :2])
-    sums, n_pairs = lucy_sums(x, v, box, float(kernel.h))
+    sums, n_pairs = lucy_sums(x, v, box, float(kernel.h), float(kernel.w0))
     rho = m * sums[:, 0]
     return {"rho": rho, "v_mean": m * sums[:, 1:3] / rho[:, None], "v2_mean": m * sums[:, 3] / rho,
             "v2": np.einsum("ij,ij->i", v, v), "n_pairs": int(n_pairs)}
@@ -235,7 +240,7 @@ def grid_fields(x, v, box, kernel: Lucy, spacing: float, m: float = 1.0):
     x = np.ascontiguousarray(wrap(x, box))
     v = np.ascontiguousarray(np.asarray(v, dtype=np.float64)[:, :2])
     nx, ny = grid_shape(box, spacing)
-    acc = grid_sums(x, v, box, float(kernel.h), nx, ny)
+    acc = grid_sums(x, v, box, float(kernel.h), float(kernel.w0), nx, ny)
     return _grid_dict(m * acc, box, nx, ny)
 
 
@@ -292,19 +297,20 @@ def grid_fields_numpy(x, v, box, kernel: Lucy, spacing: float, m: float = 1.0):
     return _grid_dict(acc, box, nx, ny)
 
 
-def grid_entropy(fields: dict, n: int, m: float = 1.0, D: float = 1.0) -> float:
-    """S_grid per particle (units of k) from :func:`grid_fields`; empty grid points add nothing."""
+def grid_entropy(fields: dict, n: int, m: float = 1.0, eos: EquationOfState | None = None) -> float:
+    """S_grid per particle (units of k) from :func:`grid_fields`, with ``e_g = e(rho_g)`` of ``eos``
+    (default the paper's gas, :func:`default_eos`); empty grid points add nothing."""
     rho = fields["rho"]
     full = rho > 0.0
     rg = rho[full]
     v_mean = fields["rho_v"][full] / rg[:, None]
     var = fields["rho_v2"][full] / rg - np.einsum("ij,ij->i", v_mean, v_mean)
     np.maximum(var, 0.0, out=var)  # a variance; round-off makes it -1e-16 at nearly empty points
-    e = D**2 * rg / (2.0 * m)
+    e = default_eos(m, eos).energy_per_mass(rg)
     return float(np.sum(rg * np.log((e + 0.5 * var) / rg)) * fields["dA"] / (n * m))
 
 
-def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, D: float = 1.0,
+def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, eos: EquationOfState | None = None,
                      grid_spacing: float | None = 1.0, tilt: float = 0.0) -> dict:
     """Energies and entropies of one frame (the per-frame part of :data:`SERIES`).
 
@@ -315,7 +321,12 @@ def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, D: float = 1.0,
     box : array_like, shape (>= 2,)
         Periodic box sides.
     kernel : Lucy
-    m, D : float
+        A 2D kernel.
+    m : float
+        Particle mass.
+    eos : EquationOfState, optional
+        Gives ``e_i = e(rho_i)`` (``energy_per_mass``); default the paper's gas
+        P = (D^2/2m) rho^2 with D = 1 (:func:`default_eos`).
     grid_spacing : float or None
         Spacing of the grid for S_grid; ``None`` leaves S_grid as NaN.
     tilt : float
@@ -325,10 +336,11 @@ def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, D: float = 1.0,
     v = np.asarray(v, dtype=np.float64)[:, :2]
     box = np.asarray(box, dtype=np.float64)[:2]
     n = len(x)
+    eos = default_eos(m, eos)
     tilt = check_tilt(box, tilt)
     f = particle_fields(x, v, box, kernel, m, tilt)
     rho = f["rho"]
-    e = D**2 * rho / (2.0 * m)
+    e = eos.energy_per_mass(rho)
     var = np.maximum(f["v2_mean"] - np.einsum("ij,ij->i", f["v_mean"], f["v_mean"]), 0.0)
     K_lab = 0.5 * m * float(np.sum(f["v2"]))
     out = {
@@ -347,9 +359,9 @@ def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, D: float = 1.0,
     elif tilt:  # the grid of the rectangle holding the cell twice: the same entropy per particle
         x2, rect = hex_as_rectangle(x, box, tilt)
         g = grid_fields(x2, np.concatenate([v, v]), rect, kernel, grid_spacing, m)
-        out["S_grid"] = grid_entropy(g, 2 * n, m, D)
+        out["S_grid"] = grid_entropy(g, 2 * n, m, eos)
     else:
-        out["S_grid"] = grid_entropy(grid_fields(x, v, box, kernel, grid_spacing, m), n, m, D)
+        out["S_grid"] = grid_entropy(grid_fields(x, v, box, kernel, grid_spacing, m), n, m, eos)
     return out
 
 
@@ -371,8 +383,12 @@ class SPAMAnalysis(AnalysisBase):
     atomgroup : MDAnalysis.AtomGroup
         The particles (usually ``universe.atoms``).
     kernel : Lucy
-    m, D : float
-        Particle mass and the equation-of-state constant of P = (D^2/2m) rho^2.
+        The weight function (2D).
+    m : float
+        Particle mass.
+    eos : EquationOfState, optional
+        The equation of state that gives e_i = e(rho_i) (default the paper's gas,
+        P = (D^2/2m) rho^2 with D = 1).
     grid_spacing : float or None
         Grid spacing for S_grid, or None for no grid.
     tau : float, optional
@@ -393,11 +409,14 @@ class SPAMAnalysis(AnalysisBase):
     def _get_aggregator(self):
         return ResultsGroup(lookup={k: ResultsGroup.ndarray_hstack for k in PER_FRAME})
 
-    def __init__(self, atomgroup, kernel: Lucy, m: float = 1.0, D: float = 1.0,
+    def __init__(self, atomgroup, kernel: Lucy, m: float = 1.0, eos: EquationOfState | None = None,
                  grid_spacing: float | None = 1.0, tau: float | None = None, **kwargs):
         super().__init__(atomgroup.universe.trajectory, **kwargs)
+        if getattr(kernel, "dim", 2) != 2:
+            raise ParameterError("kernel", "a 2D kernel (the analysis is of 2D frames)",
+                                 getattr(kernel, "dim", None))
         self._ag = atomgroup
-        self.kernel, self.m, self.D = kernel, m, D
+        self.kernel, self.m, self.eos = kernel, m, default_eos(m, eos)
         self.grid_spacing, self.tau = grid_spacing, tau
 
     def _prepare(self):
@@ -416,7 +435,7 @@ class SPAMAnalysis(AnalysisBase):
         g = math.radians(gamma)
         box = (a, b) if gamma == 90.0 else (a, b * math.sin(g))
         tilt = 0.0 if gamma == 90.0 else b * math.cos(g)
-        q = frame_quantities(x, v, box, self.kernel, self.m, self.D, self.grid_spacing, tilt)
+        q = frame_quantities(x, v, box, self.kernel, self.m, self.eos, self.grid_spacing, tilt)
         row = self._frame_index
         for k, val in q.items():
             self.results[k][row] = val
@@ -484,7 +503,7 @@ def open_dump(path, dt: float = 1.0):
 BACKENDS = ("serial", "multiprocessing", "dask")
 
 
-def analyze_universe(universe, kernel: Lucy, m: float = 1.0, D: float = 1.0,
+def analyze_universe(universe, kernel: Lucy, m: float = 1.0, eos: EquationOfState | None = None,
                      grid_spacing: float | None = 1.0, tau: float | None = None,
                      verbose: bool = False, backend: str = "serial",
                      n_workers: int = 1) -> Results:
@@ -502,7 +521,7 @@ def analyze_universe(universe, kernel: Lucy, m: float = 1.0, D: float = 1.0,
             import dask  # noqa: F401
         except ImportError:
             raise ParameterError("backend", "installed to be used (pip install dask)", backend)
-    ana = SPAMAnalysis(universe.atoms, kernel, m, D, grid_spacing, tau)
+    ana = SPAMAnalysis(universe.atoms, kernel, m, eos, grid_spacing, tau)
     try:
         if backend == "serial":
             ana.run(verbose=verbose)

@@ -27,6 +27,8 @@ from .lammps_engine import run_free_expansion, sample_trajectory
 from .scenes import FreeExpansion
 from .stability import stable_dt
 from .table import LeptonSpec, TableSpec
+from .space import Box
+from .scenes import square_lattice
 
 
 @dataclass
@@ -40,9 +42,7 @@ class Outcome:
 
 def lattice(side: int, spacing: float = 1.0) -> np.ndarray:
     """A square lattice filling a periodic box of side ``side * spacing`` (lower corner 0)."""
-    g = (np.arange(side) + 0.5) * spacing
-    gx, gy = np.meshgrid(g, g, indexing="ij")
-    return np.column_stack([gx.ravel(), gy.ravel()])
+    return square_lattice(side, spacing, 0.5)
 
 
 def _energy_drift(X, V, box, kernel) -> float:
@@ -235,9 +235,7 @@ def case_boundary_crossing(workdir: Path, quick: bool) -> list[Outcome]:
         runs[name] = X[-1]
 
     def diff(a, b):
-        d = a - b
-        d -= st.box * np.floor(d / st.box + 0.5)
-        return float(np.max(np.abs(d)))
+        return float(np.max(np.abs(Box(st.box).minimum_image(a - b))))
 
     # boundary crossings per atom: distance travelled (rms speed x time) over the box side
     crossed = float(np.sqrt(np.mean(np.sum(st.v**2, axis=1))) * steps * 0.05 / st.box[0])

@@ -26,6 +26,10 @@ import math
 import numpy as np
 from numba import njit
 
+from .kernels import lucy_weight
+
+_weight = njit(cache=True, inline="always")(lucy_weight)
+
 
 @njit(cache=True)
 def _neighbour_offsets(n: int) -> np.ndarray:
@@ -71,14 +75,14 @@ def _image_shift(c: int, n: int, length: float) -> float:
 
 
 @njit(cache=True)
-def lucy_sums(x, v, box, h):
+def lucy_sums(x, v, box, h, w0):
     """Per-particle kernel sums (N, 4) and the number of pairs with r < h (each counted once).
 
     ``x`` (N, 2) in ``[0, box)``, ``v`` (N, 2), float64; ``box`` (2,) with both sides > 2h (the
-    minimum image is then unique). Lucy's w with range h (:class:`pyspam.kernels.Lucy`).
+    minimum image is then unique). Lucy's w with range h and ``w0 = w(0)``
+    (:func:`pyspam.kernels.lucy_weight`, :attr:`pyspam.kernels.Lucy.w0`).
     """
     n = x.shape[0]
-    w0 = 5.0 / (math.pi * h * h)
     h2 = h * h
     lx, ly = box[0], box[1]
     ncx, ncy, order, start = _cell_list(x, box, h)
@@ -115,9 +119,7 @@ def lucy_sums(x, v, box, h):
                                 dy -= ly * np.rint(dy / ly)
                             r2 = dx * dx + dy * dy
                             if r2 < h2:
-                                q = math.sqrt(r2) / h
-                                p = 1.0 - q
-                                w = w0 * (1.0 + 3.0 * q) * p * p * p
+                                w = _weight(w0, math.sqrt(r2) / h)
                                 vx, vy = vs[b, 0], vs[b, 1]
                                 s0 += w
                                 s1 += w * vx
@@ -141,10 +143,9 @@ def lucy_sums(x, v, box, h):
 
 
 @njit(cache=True)
-def grid_sums(x, v, box, h, nx, ny):
+def grid_sums(x, v, box, h, w0, nx, ny):
     """Grid kernel sums (4, nx * ny) on points ``(k + 1/2) box/n`` (periodic; every image of a
-    particle within h of a point adds once: box sides > 2h)."""
-    w0 = 5.0 / (math.pi * h * h)
+    particle within h of a point adds once: box sides > 2h); Lucy's w as in :func:`lucy_sums`."""
     h2 = h * h
     dgx, dgy = box[0] / nx, box[1] / ny
     rx, ry = int(math.ceil(h / dgx)) + 1, int(math.ceil(h / dgy)) + 1
@@ -166,9 +167,7 @@ def grid_sums(x, v, box, h, nx, ny):
                 ddy = yi - (ky + 0.5) * dgy
                 r2 = ddx * ddx + ddy * ddy
                 if r2 < h2:
-                    q = math.sqrt(r2) / h
-                    p = 1.0 - q
-                    w = w0 * (1.0 + 3.0 * q) * p * p * p
+                    w = _weight(w0, math.sqrt(r2) / h)
                     g = gx * ny + ky % ny
                     acc[0, g] += w
                     acc[1, g] += w * vx
@@ -186,5 +185,5 @@ def warm_up() -> None:
     x = np.array([[1.0, 1.0], [2.0, 1.5], [7.0, 6.0]])
     v = np.zeros((3, 2))
     box = np.array([13.0, 13.0])
-    lucy_sums(x, v, box, 6.0)
-    grid_sums(x, v, box, 6.0, 2, 2)
+    lucy_sums(x, v, box, 6.0, 5.0 / (math.pi * 36.0))
+    grid_sums(x, v, box, 6.0, 5.0 / (math.pi * 36.0), 2, 2)

@@ -55,6 +55,7 @@ import numpy as np
 
 from .dump import write_frame
 from .errors import ParameterError
+from .space import Box
 from .kernels import Lucy, check_positive
 
 __all__ = [
@@ -150,7 +151,8 @@ def _check_int(name: str, value, minimum: int) -> int:
 
 
 def wrap_positions(x, box) -> np.ndarray:
-    """Positions wrapped into the periodic box, every component in ``[0, box)``.
+    """Positions wrapped into the periodic box, every component in ``[0, box)``
+    (:meth:`pyspam.space.Box.wrap`).
 
     Parameters
     ----------
@@ -162,17 +164,13 @@ def wrap_positions(x, box) -> np.ndarray:
     Returns
     -------
     ndarray, shape (N, 2)
-        Wrapped copy. ``np.mod`` can return exactly ``box`` for tiny negative inputs
-        (``(-1e-17) % 64.0 == 64.0``); such values are mapped to 0, an equivalent periodic image.
+        Wrapped copy.
     """
-    x = np.asarray(x, dtype=np.float64)
-    box = np.asarray(box, dtype=np.float64)
-    xw = np.mod(x, box)
-    return np.where(xw >= box, xw - box, xw)
+    return Box(box).wrap(x)
 
 
 def minimum_image(dx, box) -> np.ndarray:
-    """Minimum-image reduction of separation vectors.
+    """Minimum-image reduction of separation vectors (:meth:`pyspam.space.Box.minimum_image`).
 
     Parameters
     ----------
@@ -186,9 +184,7 @@ def minimum_image(dx, box) -> np.ndarray:
     ndarray, shape (M, 2)
         ``dx - box * floor(dx / box + 1/2)``, each component in ``[-box/2, box/2]`` (up to rounding).
     """
-    dx = np.asarray(dx, dtype=np.float64)
-    box = np.asarray(box, dtype=np.float64)
-    return dx - box * np.floor(dx / box + 0.5)
+    return Box(box).minimum_image(dx)
 
 
 def _pair_components(x0, x1, box, i, j):
@@ -197,14 +193,7 @@ def _pair_components(x0, x1, box, i, j):
     dx0 -= np.take(x0, j)
     dx1 = np.take(x1, i)
     dx1 -= np.take(x1, j)
-    # minimum image: dx -= L * floor(dx / L + 1/2)  (np.floor is vectorised, np.rint is ~10x slower)
-    tmp = np.empty_like(dx0)
-    for dx, L in ((dx0, float(box[0])), (dx1, float(box[1]))):
-        np.divide(dx, L, out=tmp)
-        tmp += 0.5
-        np.floor(tmp, out=tmp)
-        tmp *= L
-        dx -= tmp
+    tmp = Box(box).minimum_image_components((dx0, dx1))
     r2 = np.multiply(dx0, dx0, out=tmp)
     r2 += dx1 * dx1
     return dx0, dx1, r2
@@ -370,7 +359,7 @@ def _kernel_terms(kernel, r, want_w: bool = True):
         np.minimum(q, 1.0, out=q)
         omq = np.subtract(1.0, q)
         omq2 = omq * omq
-        fr = omq2 * (60.0 / (math.pi * h**4))
+        fr = omq2 * kernel.fr0
         if not want_w:
             return None, fr
         w = q  # reuse q's buffer: w0 (1 + 3q)(1 - q)^3

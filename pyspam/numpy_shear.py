@@ -81,6 +81,7 @@ import numpy as np
 from .errors import InstabilityError, ParameterError
 from .kernels import Lucy, check_positive
 from .numpy_engine import neighbour_pairs
+from .space import Box, reduce_tilt, shear_stretch
 
 __all__ = [
     "reduce_tilt",
@@ -107,19 +108,6 @@ VARIANTS = {"sllod": 1.0, "lammps-legacy": 2.0}
 ENSEMBLES = ("isoenergetic", "isokinetic")
 
 
-def reduce_tilt(tilt: float, lx: float) -> float:
-    """The tilt reduced to ``[-Lx/2, Lx/2)`` (an equivalent Lees-Edwards cell, as LAMMPS's flip)."""
-    return float(tilt - lx * math.floor(tilt / lx + 0.5))
-
-
-def shear_stretch(s: float) -> float:
-    """Largest singular value of ``[[1, -s], [0, 1]]``: how much the map ``x' = x - s y`` can
-    lengthen a vector. 1.2808 for ``|s| = 1/2``."""
-    s2 = s * s
-    lam = (2.0 + s2 + math.sqrt((2.0 + s2) ** 2 - 4.0)) / 2.0
-    return math.sqrt(lam)
-
-
 def lees_edwards_image(dx, box, tilt: float) -> np.ndarray:
     """Lees-Edwards minimum image of separations.
 
@@ -138,13 +126,7 @@ def lees_edwards_image(dx, box, tilt: float) -> np.ndarray:
     ndarray, shape (M, 2)
         ``dy`` in ``[-Ly/2, Ly/2]``, then ``dx`` in ``[-Lx/2, Lx/2]`` after the image's shift.
     """
-    d = np.array(dx, dtype=np.float64, copy=True).reshape(-1, 2)
-    lx, ly = float(box[0]), float(box[1])
-    ny = np.floor(d[:, 1] / ly + 0.5)
-    d[:, 0] -= ny * tilt
-    d[:, 1] -= ny * ly
-    d[:, 0] -= lx * np.floor(d[:, 0] / lx + 0.5)
-    return d
+    return Box(box, tilt).minimum_image(np.asarray(dx, dtype=np.float64).reshape(-1, 2))
 
 
 def wrap_lees_edwards(x, v, box, tilt: float, rate: float):
@@ -170,16 +152,9 @@ def wrap_lees_edwards(x, v, box, tilt: float, rate: float):
     x, v : ndarray, shape (N, 2)
         Copies.
     """
-    x = np.array(x, dtype=np.float64, copy=True)
+    x, ny = Box(box, tilt).wrap_counting(x)
     v = np.array(v, dtype=np.float64, copy=True)
-    lx, ly = float(box[0]), float(box[1])
-    ny = np.floor(x[:, 1] / ly)
-    x[:, 1] -= ny * ly
-    x[:, 0] -= ny * tilt
-    v[:, 0] -= ny * rate * ly
-    x[:, 0] = np.mod(x[:, 0], lx)
-    for k, L in ((0, lx), (1, ly)):  # (-1e-17) % L == L: map to 0, an equivalent image
-        x[x[:, k] >= L, k] = 0.0
+    v[:, 0] -= ny * rate * float(box[1])
     return x, v
 
 

@@ -26,6 +26,7 @@ from .results import write_json_atomic, write_npz_atomic, write_results
 from .scenes import FreeExpansion, check_int
 from .stability import ENERGY_THRESHOLD
 from .table import LeptonSpec, TableSpec
+from .space import Box
 
 RESULTS_FILE = "results.h5"
 NEIGHBOUR_SKIN = 1.0
@@ -214,7 +215,6 @@ def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progr
               resume: bool = False, stop=None) -> EngineRun:
     """The numpy engine with a checkpoint (``checkpoint.npz``, written atomically) at every frame."""
     from . import numpy_engine
-    from .eos import IsomorphicIdealGas
     from .lammps_engine import DUMP_PART, finalize_dump, reopen_dump
 
     ckpt_path = run_dir / NUMPY_CHECKPOINT
@@ -232,7 +232,7 @@ def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progr
         with open(run_dir / DUMP_PART, "a" if resume else "w") as dump:
             final, rec = numpy_engine.run(
                 state.x - state.box_lo, state.v, state.box, scene.kernel,
-                IsomorphicIdealGas(D=scene.D, m=scene.m), scene.dt, scene.steps, scene.dump_every,
+                scene.eos, scene.dt, scene.steps, scene.dump_every,
                 integrator=integrator, m=scene.m, dump=dump, skin=NEIGHBOUR_SKIN,
                 energy_threshold=ENERGY_THRESHOLD, start=start, on_frame=checkpoint, stop=stop,
                 progress=(lambda k, n: progress(k // scene.dump_every + 1, scene.frames))
@@ -268,7 +268,7 @@ def reversal_error(scene: FreeExpansion, state, engine: str, integrator: str, pa
                                               reverse_at=1, integrator=integrator, m=scene.m,
                                               skin=NEIGHBOUR_SKIN)
         d = X[2] - (state.x - state.box_lo)
-    d -= state.box * np.floor(d / state.box + 0.5)
+    d = Box(state.box).minimum_image(d)
     return float(np.max(np.hypot(d[:, 0], d[:, 1])))
 
 
@@ -283,7 +283,7 @@ def _partial_results(run_dir: Path, scene: FreeExpansion, base_attrs: dict, reas
     dump = run_dir / DUMP_FILE
     if not dump.exists() or dump.stat().st_size == 0:
         return None
-    res = analyze_universe(open_dump(dump, dt=scene.dt), scene.kernel, scene.m, scene.D,
+    res = analyze_universe(open_dump(dump, dt=scene.dt), scene.kernel, scene.m, scene.eos,
                            scene.grid, scene.tau)
     series = {k: res[k] for k in SERIES}
     attrs = {**base_attrs, "complete": False, "incomplete_reason": reason,
@@ -373,7 +373,7 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         t1 = time.perf_counter()
     try:
         universe = open_dump(run_dir / DUMP_FILE, dt=scene.dt)
-        res = analyze_universe(universe, scene.kernel, scene.m, scene.D, scene.grid, scene.tau,
+        res = analyze_universe(universe, scene.kernel, scene.m, scene.eos, scene.grid, scene.tau,
                                verbose)
     except Exception as exc:  # the MD is done: say how to redo only the analysis
         grid = "off" if scene.grid is None else f"{scene.grid:g}"
@@ -440,7 +440,7 @@ def analyze(dump, out, *, h: float = 6.0, dt: float = 0.05, grid: float | None =
     universe = open_dump(dump, dt=dt)
     if tau is None:
         tau = float(universe.trajectory.ts.dimensions[0])  # box side / c0, c0 = 1
-    res = analyze_universe(universe, kernel, 1.0, 1.0, grid, tau, verbose, backend, workers)
+    res = analyze_universe(universe, kernel, 1.0, None, grid, tau, verbose, backend, workers)
     series = {k: res[k] for k in SERIES}
     attrs = {"scene": "analysis of a dump", "analysis_backend": backend, "analysis_workers": workers, "dump": str(Path(dump).resolve()), "N": universe.atoms.n_atoms,
              "h": kernel.h, "dt": dt, "tau": tau, "grid_spacing": "off" if grid is None else grid,

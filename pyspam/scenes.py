@@ -15,6 +15,7 @@ import numpy as np
 
 from .analysis import particle_fields
 from .errors import ParameterError
+from .eos import IsomorphicIdealGas
 from .kernels import Lucy, check_positive
 
 MAX_SIDE = 1024
@@ -50,6 +51,24 @@ class InitialState:
         return self.box_hi - self.box_lo
 
 
+def square_lattice(side: int, spacing: float = 1.0, shift: float = 0.0) -> np.ndarray:
+    """A ``side x side`` square lattice (N, 2): the points ``(k + shift) * spacing`` in x and in y,
+    ``k = 0 .. side-1``, x-major (point ``a * side + b`` is at ``(g_a, g_b)``)."""
+    g = (np.arange(side) + shift) * spacing
+    gx, gy = np.meshgrid(g, g, indexing="ij")
+    return np.column_stack([gx.ravel(), gy.ravel()])
+
+
+def thermal_velocities(n: int, seed: int, kinetic: float, m: float = 1.0) -> np.ndarray:
+    """Zero-sum Gaussian velocities (n, 2) from ``seed``, scaled so that their kinetic energy is
+    exactly ``kinetic`` (> 0): the random start of every scene."""
+    rng = np.random.default_rng(seed)
+    v = rng.standard_normal((n, 2))
+    v -= v.mean(axis=0)
+    v *= math.sqrt(kinetic / (0.5 * m * np.sum(v * v)))
+    return v
+
+
 class ReducedScene:
     """What every scene shares (a base for frozen dataclasses with the fields ``h``, ``side``,
     ``m``, ``D``, ``rho0``): Lucy's kernel, N = side^2, pyspam's one system of reduced units."""
@@ -57,6 +76,11 @@ class ReducedScene:
     @property
     def kernel(self) -> Lucy:
         return Lucy(self.h)
+
+    @property
+    def eos(self) -> IsomorphicIdealGas:
+        """The paper's gas P = (D^2/2m) rho^2, the equation of state of the pair potential."""
+        return IsomorphicIdealGas(D=self.D, m=self.m)
 
     @property
     def n(self) -> int:
@@ -200,12 +224,12 @@ class FreeExpansion(ReducedScene):
     def lattice(self) -> np.ndarray:
         """Initial positions (N, 2), centred on the origin: a square lattice of spacing 1, or a
         triangular one of spacing a in a rhombus (lattice vectors a (1, 0), a (1/2, sqrt(3)/2))."""
-        g = np.arange(self.side) - (self.side - 1) / 2.0
-        gx, gy = np.meshgrid(g, g, indexing="ij")
+        grid = square_lattice(self.side, 1.0, -(self.side - 1) / 2.0)
         if self.cell == "square":
-            return np.column_stack([gx.ravel(), gy.ravel()])
+            return grid
         a = self.spacing
-        return np.column_stack([a * (gx.ravel() + gy.ravel() / 2), a * math.sqrt(3) / 2 * gy.ravel()])
+        gx, gy = grid[:, 0], grid[:, 1]
+        return np.column_stack([a * (gx + gy / 2), a * math.sqrt(3) / 2 * gy])
 
     def initial_state(self) -> InitialState:
         """Lattice positions and random velocities with total SPAM energy exactly N * energy."""
@@ -217,10 +241,7 @@ class FreeExpansion(ReducedScene):
         if k_target <= 0.0:
             raise ParameterError("energy", f"above the lattice's internal energy per particle, "
                                  f"{e_internal / self.n:.6g}, for side {self.side}", self.energy)
-        rng = np.random.default_rng(self.seed)
-        v = rng.standard_normal((self.n, 2))
-        v -= v.mean(axis=0)
-        v *= math.sqrt(k_target / (0.5 * self.m * np.sum(v * v)))
+        v = thermal_velocities(self.n, self.seed, k_target, self.m)
         return InitialState(x=x, v=v, box_lo=self.box_lo, box_hi=self.box_hi, tilt=self.tilt)
 
     def arguments(self) -> dict:

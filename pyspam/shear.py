@@ -26,7 +26,7 @@ from .errors import ParameterError
 from .kernels import check_nonnegative, check_positive
 from .numpy_engine import density
 from .numpy_shear import ENSEMBLES, VARIANTS, shear_stretch
-from .scenes import ReducedScene, check_int
+from .scenes import ReducedScene, check_int, square_lattice, thermal_velocities
 
 NEIGHBOUR_SKIN = 1.0  # Verlet skin of both engines (also bounds the rate: images move per step)
 MAX_SIDE = 256
@@ -217,9 +217,7 @@ class Shear(ReducedScene):
 
     def lattice(self) -> np.ndarray:
         """Square lattice (N, 2), spacing 2, points at odd coordinates in ``[0, 2 side)^2``."""
-        g = 2.0 * np.arange(self.side) + 1.0
-        gx, gy = np.meshgrid(g, g, indexing="ij")
-        return np.column_stack([gx.ravel(), gy.ravel()])
+        return square_lattice(self.side, 2.0, 0.5)
 
     def lattice_state(self):
         """Lattice positions and zero-sum Gaussian velocities with the total energy exactly
@@ -230,11 +228,7 @@ class Shear(ReducedScene):
         if k_target <= 0.0:
             raise ParameterError("energy", f"above the lattice's internal energy per particle "
                                  f"{(self.e_total - k_target) / self.n:.6g}", self.energy)
-        rng = np.random.default_rng(self.seed)
-        v = rng.standard_normal((self.n, 2))
-        v -= v.mean(axis=0)
-        v *= math.sqrt(k_target / (0.5 * self.m * np.sum(v * v)))
-        return x, v
+        return x, thermal_velocities(self.n, self.seed, k_target, self.m)
 
     def arguments(self) -> dict:
         """The constructor arguments (enough to rebuild the scene: :meth:`from_arguments`)."""

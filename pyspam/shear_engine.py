@@ -75,7 +75,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .eos import IsomorphicIdealGas
 from .errors import LammpsError
 from .lammps_engine import LammpsSession, fill_template, setup_commands
 from .numpy_engine import density, wrap_positions
@@ -247,8 +246,8 @@ class GaussianErgostat:
         v[:, 0] = c[:, 0] + rate * (xy[:, 1] - self.ylo) - half * (f[:, 0] + fe[:, 0])
         v[:, 1] = c[:, 1] - half * (f[:, 1] + fe[:, 1])
         self.last_step = step
-        kin = 0.5 * m * float(g[0, 0] + g[1, 1])
-        self.guard.step(kin, zeta, zg, m * c.sum(axis=0))
+        two_k = m * float(g[0, 0] + g[1, 1])
+        self.guard.step(0.5 * two_k, zeta, zg, m * c.sum(axis=0))
         self.steps_since_check += 1
         if self.steps_since_check == self.sample_every:
             self.steps_since_check = 0
@@ -259,7 +258,6 @@ class GaussianErgostat:
         if not self.record:
             return
         n = self.n
-        two_k = m * float(g[0, 0] + g[1, 1])
         pk_xy = m * float(g[0, 1])
         acc = self.acc
         acc[0] += m * g[0, 0] / n
@@ -580,7 +578,7 @@ def run_lammps_shear(scene: Shear, run_dir, start: ShearStart, *, pair=None, dum
 def run_numpy_shear(scene: Shear, start: ShearStart, steps: int | None = None):
     """The same scene in the numpy engine (:func:`pyspam.numpy_shear.run_shear`), exact Lucy."""
     return run_shear(start.x, start.v, scene.box, scene.kernel,
-                     IsomorphicIdealGas(D=scene.D, m=scene.m), rate=scene.rate, dt=scene.dt,
+                     scene.eos, rate=scene.rate, dt=scene.dt,
                      steps=scene.steps if steps is None else steps, energy=scene.e_total,
                      m=scene.m, ensemble=scene.ensemble, variant=scene.variant,
                      skin=NEIGHBOUR_SKIN)

@@ -20,6 +20,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from .kernels import Lucy
+
 
 #: relative total-energy error past which a run counts as blown up (the default free expansion
 #: conserves energy to ~1e-6; 1e-2 is far outside anything a usable run shows)
@@ -37,10 +39,9 @@ def phonon_omega_max(h: float, rho: float = 1.0, m: float = 1.0, D: float = 1.0,
     d = np.hypot(r[:, 0], r[:, 1])
     keep = (d > 0) & (d < h)
     r, d = r[keep], d[keep]
-    c = m * D * D * 60.0 / (math.pi * h**4)
-    q = d / h
-    phi1 = -c * d * (1 - q) ** 2                       # phi'(r)
-    phi2 = -c * ((1 - q) ** 2 - 2 * q * (1 - q))        # phi''(r)
+    kernel = Lucy(h)
+    phi1 = m * D * D * kernel.dwdr(d)                   # phi'(r)
+    phi2 = m * D * D * kernel.d2wdr2(d)                 # phi''(r)
     u = r / d[:, None]
     ks = np.linspace(0.0, math.pi / a, nk)              # the square lattice's symmetry: a quarter
     kx, ky = np.meshgrid(ks, ks)

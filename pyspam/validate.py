@@ -22,6 +22,7 @@ from .lammps_engine import lammps_forces, sample_trajectory
 from .runs import expand, new_run_dir
 from .scenes import FreeExpansion
 from .table import LeptonSpec, TableSpec
+from .space import Box
 
 #: relative force agreement numpy vs exact Lepton that counts as round-off: ~100 pair terms of
 #: size F_max summed in a different order give ~1e-14; Lepton's (dE/dr)/r form loses a little more
@@ -46,7 +47,7 @@ class Check:
 
 
 def _min_image(dx, box):
-    return dx - box * np.floor(dx / box + 0.5)
+    return Box(box).minimum_image(dx)
 
 
 def _numpy_forces(x, lo, box, kernel, m=1.0, D=1.0):
