@@ -80,7 +80,7 @@ import numpy as np
 
 from .errors import InstabilityError, ParameterError
 from .kernels import Lucy, check_positive
-from .numpy_engine import neighbour_pairs
+from .neighbours import neighbour_pairs
 from .space import Box, reduce_tilt, shear_stretch
 
 __all__ = [

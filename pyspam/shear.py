@@ -24,7 +24,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .kernels import check_nonnegative, check_positive
-from .numpy_engine import density
+from .spam import density
 from .numpy_shear import ENSEMBLES, VARIANTS, shear_stretch
 from .scenes import ReducedScene, check_int, square_lattice, thermal_velocities
 

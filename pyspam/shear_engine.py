@@ -77,7 +77,8 @@ import numpy as np
 
 from .errors import LammpsError
 from .lammps_engine import LammpsSession, fill_template, setup_commands
-from .numpy_engine import density, wrap_positions
+from .neighbours import wrap_positions
+from .spam import density
 from .numpy_shear import (ShearGuard, constrain_full_step, half_kick_force, reduce_tilt,
                           run_shear)
 from .results import write_json_atomic, write_npz_atomic

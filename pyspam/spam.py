@@ -1,0 +1,279 @@
+"""SPAM sums of the numpy engine (Hoover and Posch, Sec. II): densities by summation, the SPAM
+accelerations with P/rho^2 from an equation of state, the total SPAM energy, and
+:class:`SpamForce`, the acceleration function with a cached Verlet list.
+
+.. math::
+
+    \\rho_i = m \\sum_j w(r_{ij}), \\qquad
+    m \\dot v_i = -m^2 \\sum_j \\Bigl[\\Bigl(\\frac{P}{\\rho^2}\\Bigr)_i
+    + \\Bigl(\\frac{P}{\\rho^2}\\Bigr)_j\\Bigr] \\nabla_i w_{ij}
+
+(self term included in rho; pairs from :mod:`pyspam.neighbours`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .errors import ParameterError
+from .kernels import Lucy, check_positive
+from .neighbours import (NeighbourList, as_box, as_pairs, as_positions, build_neighbour_list,
+                         check_box_vs_cutoff, check_skin, needs_rebuild, neighbour_pairs,
+                         pair_components)
+
+# --------------------------------------------------------------------------------------------------
+# densities and forces
+
+
+def _kernel_terms(kernel, r, want_w: bool = True):
+    """``(w(r), f_over_r(r))`` for an array of distances; a fused evaluation for :class:`Lucy`."""
+    if type(kernel) is Lucy:
+        h = kernel.h
+        q = r / h  # r / h (not r * (1/h)): r >= h gives q >= 1 exactly, hence exact zeros
+        np.minimum(q, 1.0, out=q)
+        omq = np.subtract(1.0, q)
+        omq2 = omq * omq
+        fr = omq2 * kernel.fr0
+        if not want_w:
+            return None, fr
+        w = q  # reuse q's buffer: w0 (1 + 3q)(1 - q)^3
+        w *= 3.0
+        w += 1.0
+        w *= omq2
+        w *= omq
+        w *= kernel.w0
+        return w, fr
+    fr = np.asarray(kernel.f_over_r(r), dtype=np.float64)
+    w = np.asarray(kernel.w(r), dtype=np.float64) if want_w else None
+    return w, fr
+
+
+def _setup(x, box, kernel, m, pairs):
+    x = as_positions(x)
+    box = as_box(box)
+    m = check_positive("m", m)
+    radius = check_positive("kernel.radius", kernel.radius)
+    check_box_vs_cutoff(box, radius)
+    n = x.shape[0]
+    if pairs is None:
+        i, j = neighbour_pairs(x, box, radius, 0.0)
+    else:
+        i, j = as_pairs(pairs, n)
+    return x, box, m, n, i, j
+
+
+def density(x, box, kernel, m=1.0, pairs=None) -> np.ndarray:
+    """Smooth-particle densities ``rho_i = m sum_j w(r_ij)``, self term ``m w(0)`` included.
+
+    Parameters
+    ----------
+    x : array_like, shape (N, 2)
+        Positions, lattice spacings.
+    box : array_like, shape (2,)
+        Periodic box side lengths, lattice spacings; each > ``2 * kernel.radius``.
+    kernel : Lucy
+        Weight function (``w``, ``f_over_r``, ``w0``, ``radius``).
+    m : float, optional
+        Particle mass.
+    pairs : tuple of (ndarray, ndarray) or NeighbourList, optional
+        Pair list containing every pair closer than ``kernel.radius`` exactly once (extra, more
+        distant pairs are harmless). Default: built with :func:`neighbour_pairs`.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        Mass density, mass per area (paper Sec. II).
+    """
+    x, box, m, n, i, j = _setup(x, box, kernel, m, pairs)
+    dx0, dx1, r2 = pair_components(np.ascontiguousarray(x[:, 0]), np.ascontiguousarray(x[:, 1]), box, i, j)
+    w, _ = _kernel_terms(kernel, np.sqrt(r2))
+    rho = np.bincount(i, weights=w, minlength=n).astype(np.float64, copy=False)  # int if no pairs
+    rho += np.bincount(j, weights=w, minlength=n)
+    rho += float(kernel.w0)
+    rho *= m
+    return rho
+
+
+def spam_accelerations(x, box, kernel, eos, m=1.0, pairs=None):
+    """SPAM accelerations and densities (Hoover & Posch, Sec. II, smooth-particle equation of motion).
+
+    .. math::
+
+        \\dot v_i = -m \\sum_j \\bigl[(P/\\rho^2)_i + (P/\\rho^2)_j\\bigr] \\nabla_i w_{ij}
+                  = m \\sum_j \\bigl[(P/\\rho^2)_i + (P/\\rho^2)_j\\bigr] F(r_{ij})\\, r_{ij},
+
+    where :math:`F(r) = -w'(r)/r` (``kernel.f_over_r``), :math:`r_{ij} = r_i - r_j` (minimum image),
+    :math:`\\rho_i = m \\sum_j w_{ij}` including the self term, and :math:`P/\\rho^2` comes from
+    ``eos.p_over_rho2``. Coincident particles (:math:`r_{ij} = 0`) exert zero force on each other.
+
+    Parameters
+    ----------
+    x : array_like, shape (N, 2)
+        Positions, lattice spacings.
+    box : array_like, shape (2,)
+        Periodic box side lengths, lattice spacings; each > ``2 * kernel.radius``.
+    kernel : Lucy
+        Weight function.
+    eos : pyspam.eos.EquationOfState
+        Supplies ``p_over_rho2(rho)``.
+    m : float, optional
+        Particle mass.
+    pairs : tuple of (ndarray, ndarray) or NeighbourList, optional
+        As in :func:`density`.
+
+    Returns
+    -------
+    a : ndarray, shape (N, 2)
+        Accelerations, lattice spacings per time unit squared.
+    rho : ndarray, shape (N,)
+        Densities used, mass per area.
+    """
+    x, box, m, n, i, j = _setup(x, box, kernel, m, pairs)
+    dx0, dx1, r2 = pair_components(np.ascontiguousarray(x[:, 0]), np.ascontiguousarray(x[:, 1]), box, i, j)
+    w, fr = _kernel_terms(kernel, np.sqrt(r2, out=r2))
+    rho = np.bincount(i, weights=w, minlength=n).astype(np.float64, copy=False)  # int if no pairs
+    rho += np.bincount(j, weights=w, minlength=n)
+    rho += float(kernel.w0)
+    rho *= m
+    A = np.asarray(eos.p_over_rho2(rho), dtype=np.float64)
+    if A.shape != (n,):
+        raise ParameterError("eos", "an equation of state whose p_over_rho2 keeps the shape of rho", A.shape)
+    a0 = A[0] if n else 0.0
+    if n and np.all(A == a0):
+        # (P/rho^2)_i + (P/rho^2)_j is the same for every pair (e.g. the isomorphic gas): a scalar
+        # gives bit-for-bit the same products as the per-pair array, without the two gathers.
+        fr *= m * (a0 + a0)
+    else:
+        coef = np.take(A, i)
+        coef += np.take(A, j)
+        coef *= m
+        fr *= coef
+    a = np.empty((n, 2))
+    dx0 *= fr
+    dx1 *= fr
+    a[:, 0] = np.bincount(i, weights=dx0, minlength=n)
+    a[:, 0] -= np.bincount(j, weights=dx0, minlength=n)
+    a[:, 1] = np.bincount(i, weights=dx1, minlength=n)
+    a[:, 1] -= np.bincount(j, weights=dx1, minlength=n)
+    return a, rho
+
+
+class SpamForce:
+    """Acceleration function ``x -> a`` for the integrators, with a cached Verlet neighbour list.
+
+    The list (cutoff ``kernel.radius``, the given ``skin``) is rebuilt only when some particle has
+    moved more than ``skin / 2`` since the last build. Because the pairs of a fresh list are a
+    sub-sequence of the cached list (both sorted by ``(i, j)``) and the extra pairs contribute exact
+    zeros, the accelerations equal those of a fresh build bit for bit.
+
+    Parameters
+    ----------
+    box : array_like, shape (2,)
+        Periodic box side lengths, lattice spacings; each > ``2 * kernel.radius``.
+    kernel : Lucy
+        Weight function.
+    eos : pyspam.eos.EquationOfState
+        Equation of state.
+    m : float, optional
+        Particle mass.
+    skin : float, optional
+        Verlet skin, lattice spacings (>= 0; 0 rebuilds whenever anything moved).
+
+    Attributes
+    ----------
+    n_builds : int
+        Neighbour-list builds so far.
+    n_calls : int
+        Force evaluations so far.
+    rho : ndarray, shape (N,) or None
+        Densities of the last evaluation.
+    """
+
+    def __init__(self, box, kernel, eos, m=1.0, skin=1.0):
+        self.box = as_box(box)
+        self.kernel = kernel
+        self.eos = eos
+        self.m = check_positive("m", m)
+        self.skin = check_skin(skin)
+        self.cutoff = check_positive("kernel.radius", kernel.radius)
+        check_box_vs_cutoff(self.box, self.cutoff)
+        self.nbrs: NeighbourList | None = None
+        self.n_builds = 0
+        self.n_calls = 0
+        self.rho = None
+
+    def neighbours(self, x) -> NeighbourList:
+        """The cached list, rebuilt first if it is not valid at ``x`` (shape (N, 2))."""
+        if self.nbrs is None or needs_rebuild(self.nbrs, x):
+            self.nbrs = build_neighbour_list(x, self.box, self.cutoff, self.skin)
+            self.n_builds += 1
+        return self.nbrs
+
+    def __call__(self, x) -> np.ndarray:
+        """Accelerations, shape (N, 2), at positions ``x`` (shape (N, 2))."""
+        a, self.rho = spam_accelerations(x, self.box, self.kernel, self.eos, self.m, self.neighbours(x))
+        self.n_calls += 1
+        return a
+
+    def density(self, x) -> np.ndarray:
+        """Densities, shape (N,), at positions ``x`` (shape (N, 2)), using the cached list."""
+        return density(x, self.box, self.kernel, self.m, self.neighbours(x))
+
+    def energy(self, x, v) -> "Energies":
+        """:func:`spam_energy` at ``(x, v)`` using the cached list."""
+        return spam_energy(x, v, self.box, self.kernel, self.eos, self.m, pairs=self.neighbours(x))
+
+
+# --------------------------------------------------------------------------------------------------
+# energies and driver
+
+
+class Energies(NamedTuple):
+    """Internal and kinetic energy of the system (a 2-tuple)."""
+
+    internal: float
+    kinetic: float
+
+    @property
+    def total(self) -> float:
+        """``internal + kinetic``, conserved by the SPAM equations (paper Sec. II)."""
+        return self.internal + self.kinetic
+
+
+def spam_energy(x, v, box, kernel, eos, m=1.0, pairs=None) -> Energies:
+    """Internal energy ``sum_i m e(rho_i)`` and kinetic energy ``sum_i m v_i^2 / 2``.
+
+    For the isomorphic gas ``e_i = D^2 rho_i / (2m)`` with the self term included in ``rho_i``, so
+    the internal energy is the pair-potential energy ``m D^2 sum_{i<j} w_ij`` plus the constant
+    ``N m D^2 w(0) / 2`` (paper Sec. II).
+
+    Parameters
+    ----------
+    x, v : array_like, shape (N, 2)
+        Positions (lattice spacings) and velocities (lattice spacings per time unit).
+    box : array_like, shape (2,)
+        Periodic box side lengths, lattice spacings.
+    kernel : Lucy
+        Weight function.
+    eos : pyspam.eos.EquationOfState
+        Supplies ``energy_per_mass(rho)``.
+    m : float, optional
+        Particle mass.
+    pairs : tuple of (ndarray, ndarray) or NeighbourList, optional
+        As in :func:`density`.
+
+    Returns
+    -------
+    Energies
+        ``(internal, kinetic)``, reduced energy units (``m = D = 1``: energy per particle ``D^2 rho_0``).
+    """
+    v = as_positions(v, "v")
+    rho = density(x, box, kernel, m, pairs)
+    if v.shape != (rho.shape[0], 2):
+        raise ParameterError("v", f"an array of shape {(rho.shape[0], 2)}", v.shape)
+    m = float(m)
+    internal = m * float(np.sum(eos.energy_per_mass(rho)))
+    kinetic = 0.5 * m * float(np.sum(v * v))
+    return Energies(internal, kinetic)
