@@ -16,7 +16,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .kernels import check_positive
-from .space import Box
+from .space import Box, reduce_tilt, shear_stretch
 
 # --------------------------------------------------------------------------------------------------
 # validation helpers
@@ -118,12 +118,13 @@ def minimum_image(dx, box) -> np.ndarray:
 
 
 def pair_components(x0, x1, box, i, j):
-    """Minimum-image separation components ``(dx0, dx1)`` (each shape (M,)) and squared distance."""
+    """Minimum-image separation components ``(dx0, dx1)`` (each shape (M,)) and squared distance;
+    ``box`` is the sides (2,) or a :class:`pyspam.space.Box` (a tilted one included)."""
     dx0 = np.take(x0, i)
     dx0 -= np.take(x0, j)
     dx1 = np.take(x1, i)
     dx1 -= np.take(x1, j)
-    tmp = Box(box).minimum_image_components((dx0, dx1))
+    tmp = (box if isinstance(box, Box) else Box(box)).minimum_image_components((dx0, dx1))
     r2 = np.multiply(dx0, dx0, out=tmp)
     r2 += dx1 * dx1
     return dx0, dx1, r2
@@ -376,3 +377,47 @@ def update_neighbour_list(nbrs: NeighbourList, x) -> NeighbourList:
     if needs_rebuild(nbrs, x):
         return build_neighbour_list(x, nbrs.box, nbrs.cutoff, nbrs.skin)
     return nbrs
+
+
+def check_sheared_box(box, cutoff: float) -> np.ndarray:
+    """``box`` (2,) as float64 if both sides exceed twice ``cutoff`` stretched by the largest
+    Lees-Edwards tilt (half the box), else ParameterError."""
+    box = np.asarray(box, dtype=np.float64)
+    if box.shape != (2,) or not np.all(np.isfinite(box)) or np.any(box <= 0):
+        raise ParameterError("box", "two finite side lengths > 0", box)
+    if np.any(box <= 2.0 * cutoff * shear_stretch(0.5 * box[0] / box[1])):
+        raise ParameterError("box", f"wider than {2.0 * cutoff * shear_stretch(0.5):.4g} (twice the "
+                             "cutoff stretched by the Lees-Edwards tilt)", tuple(box.tolist()))
+    return box
+
+
+def sheared_pairs(x, box, tilt: float, cutoff: float):
+    """All pairs ``i < j`` closer than ``cutoff`` under Lees-Edwards images with tilt ``tilt``.
+
+    Parameters
+    ----------
+    x : array_like, shape (N, 2)
+        Positions (lattice spacings; unwrapped positions are fine).
+    box : array_like, shape (2,)
+        ``(Lx, Ly)``, each wider than ``2 * cutoff * shear_stretch(Lx / (2 Ly))``.
+    tilt : float
+        Current tilt.
+    cutoff : float
+        Pair distance bound (kernel radius plus any skin).
+
+    Returns
+    -------
+    i, j : ndarray of intp, shape (M,)
+        Sorted by ``(i, j)``, ``i < j``.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    cutoff = check_positive("cutoff", cutoff)
+    box = check_sheared_box(box, cutoff)
+    t = reduce_tilt(tilt, box[0])
+    s = t / box[1]
+    xp = x.copy()
+    xp[:, 0] -= s * x[:, 1]
+    i, j = neighbour_pairs(xp, box, cutoff * shear_stretch(s) * (1.0 + 1e-12), 0.0)
+    d = Box(box, t).minimum_image(x[i] - x[j])
+    keep = np.einsum("ij,ij->i", d, d) < cutoff * cutoff
+    return i[keep], j[keep]

@@ -62,12 +62,14 @@ leaves the constraint nothing to alternate with.
 doubles the kinetic shear coupling (``m dc_x/dt = F_x - 2 m eps c_y``). It exists only to explain
 the isothermal discrepancy of issue 5 with numbers.
 
-Geometry: a box ``[0, Lx) x [0, Ly)`` with tilt ``delta``; the Lees-Edwards minimum image of a
-separation is ``ny = round(dy/Ly)``, ``dx -= ny delta``, ``dy -= ny Ly``, ``dx -= Lx round(dx/Lx)``,
-exact when both sides exceed twice the cutoff. Pairs are found with :func:`pyspam.numpy_engine.
-neighbour_pairs` in sheared coordinates ``x' = x - (delta/Ly) y`` (an orthogonal periodic box), with
-the cutoff stretched by the largest singular value of the shear (1.281 for ``|delta| <= Lx/2`` in a
-square box), then filtered by the true distance.
+Geometry: the sheared :class:`pyspam.space.Box` (tilt ``delta``), whose minimum image is
+``ny = round(dy/Ly)``, ``dx -= ny delta``, ``dy -= ny Ly``, ``dx -= Lx round(dx/Lx)``, exact when both
+sides exceed twice the cutoff stretched by the tilt. Pairs are found by
+:func:`pyspam.neighbours.sheared_pairs` (the cell list in sheared coordinates
+``x' = x - (delta/Ly) y``, the cutoff stretched by the largest singular value of the shear, 1.281 for
+``|delta| <= Lx/2`` in a square box, then filtered by the true distance), and the forces are the
+numpy engine's own SPAM sums over that box (:func:`pyspam.spam.spam_forces_virial`): no second
+force routine for the shear.
 """
 
 from __future__ import annotations
@@ -79,8 +81,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InstabilityError, ParameterError
-from .kernels import Lucy, check_positive
-from .neighbours import neighbour_pairs
+from .kernels import Lucy
+from .neighbours import sheared_pairs
+from .spam import spam_forces_virial
 from .space import Box, reduce_tilt, shear_stretch
 
 __all__ = [
@@ -158,48 +161,6 @@ def wrap_lees_edwards(x, v, box, tilt: float, rate: float):
     return x, v
 
 
-def _check_box(box, cutoff: float) -> np.ndarray:
-    box = np.asarray(box, dtype=np.float64)
-    if box.shape != (2,) or not np.all(np.isfinite(box)) or np.any(box <= 0):
-        raise ParameterError("box", "two finite side lengths > 0", box)
-    if np.any(box <= 2.0 * cutoff * shear_stretch(0.5 * box[0] / box[1])):
-        raise ParameterError("box", f"wider than {2.0 * cutoff * shear_stretch(0.5):.4g} (twice the "
-                             "cutoff stretched by the Lees-Edwards tilt)", tuple(box.tolist()))
-    return box
-
-
-def sheared_pairs(x, box, tilt: float, cutoff: float):
-    """All pairs ``i < j`` closer than ``cutoff`` under Lees-Edwards images with tilt ``tilt``.
-
-    Parameters
-    ----------
-    x : array_like, shape (N, 2)
-        Positions (lattice spacings; unwrapped positions are fine).
-    box : array_like, shape (2,)
-        ``(Lx, Ly)``, each wider than ``2 * cutoff * shear_stretch(Lx / (2 Ly))``.
-    tilt : float
-        Current tilt.
-    cutoff : float
-        Pair distance bound (kernel radius plus any skin).
-
-    Returns
-    -------
-    i, j : ndarray of intp, shape (M,)
-        Sorted by ``(i, j)``, ``i < j``.
-    """
-    x = np.asarray(x, dtype=np.float64)
-    cutoff = check_positive("cutoff", cutoff)
-    box = _check_box(box, cutoff)
-    t = reduce_tilt(tilt, box[0])
-    s = t / box[1]
-    xp = x.copy()
-    xp[:, 0] -= s * x[:, 1]
-    i, j = neighbour_pairs(xp, box, cutoff * shear_stretch(s) * (1.0 + 1e-12), 0.0)
-    d = lees_edwards_image(x[i] - x[j], box, t)
-    keep = np.einsum("ij,ij->i", d, d) < cutoff * cutoff
-    return i[keep], j[keep]
-
-
 @dataclass(frozen=True)
 class ShearForces:
     """Forces and pair sums of one configuration.
@@ -207,26 +168,24 @@ class ShearForces:
     Attributes
     ----------
     f : ndarray, shape (N, 2)
-        Pair forces ``m * a`` (SPAM form, :func:`pyspam.numpy_engine.spam_accelerations`).
+        Pair forces ``m * a`` (SPAM form, :func:`pyspam.spam.spam_forces_virial`).
     rho : ndarray, shape (N,)
         Densities, self term included.
     internal : float
         ``m sum_i e(rho_i)`` (self terms included).
     virial : ndarray, shape (3,)
         ``sum_{i<j} (r_ij F_ij)`` components ``xx, xy, yy`` (energy units): ``P^Phi V``.
-    n_pairs : int
-        Pairs within the kernel radius.
     """
 
     f: np.ndarray
     rho: np.ndarray
     internal: float
     virial: np.ndarray
-    n_pairs: int
 
 
 def shear_forces(x, box, tilt: float, kernel: Lucy, eos, m: float = 1.0, pairs=None) -> ShearForces:
-    """SPAM forces of Hoover & Posch Sec. II under Lees-Edwards images.
+    """SPAM forces of Hoover & Posch Sec. II under Lees-Edwards images: the numpy engine's own
+    sums (:func:`pyspam.spam.spam_forces_virial`) over the sheared :class:`pyspam.space.Box`.
 
     ``m a_i = m^2 sum_j [(P/rho^2)_i + (P/rho^2)_j] F(r_ij) r_ij`` with ``F(r) = -w'(r)/r`` and
     ``r_ij`` the Lees-Edwards minimum image; for the isomorphic gas this is the Lucy pair force.
@@ -241,31 +200,11 @@ def shear_forces(x, box, tilt: float, kernel: Lucy, eos, m: float = 1.0, pairs=N
     m : float
     pairs : tuple (i, j), optional
         A pair list containing every pair within ``kernel.radius`` (extra pairs are harmless);
-        default :func:`sheared_pairs`.
+        default :func:`pyspam.neighbours.sheared_pairs`.
     """
-    x = np.asarray(x, dtype=np.float64)
-    n = len(x)
-    if pairs is None:
-        pairs = sheared_pairs(x, box, tilt, kernel.radius)
-    i, j = pairs
-    d = lees_edwards_image(x[i] - x[j], box, tilt)
-    r = np.sqrt(np.einsum("ij,ij->i", d, d))
-    w = kernel.w(r)
-    fr = kernel.f_over_r(r)
-    inside = r < kernel.radius
-    rho = m * (np.bincount(i, weights=w, minlength=n) + np.bincount(j, weights=w, minlength=n)
-               + kernel.w0)
-    A = np.asarray(eos.p_over_rho2(rho), dtype=np.float64)
-    coef = m * m * (A[i] + A[j]) * fr  # force on i from j per unit separation
-    fij = d * coef[:, None]
-    f = np.empty((n, 2))
-    for k in (0, 1):
-        f[:, k] = np.bincount(i, weights=fij[:, k], minlength=n) - np.bincount(
-            j, weights=fij[:, k], minlength=n)
-    virial = np.array([np.sum(d[:, 0] * fij[:, 0]), np.sum(d[:, 0] * fij[:, 1]),
-                       np.sum(d[:, 1] * fij[:, 1])])
+    f, rho, virial = spam_forces_virial(x, Box(box, tilt), kernel, eos, m, pairs)
     internal = m * float(np.sum(eos.energy_per_mass(rho)))
-    return ShearForces(f=f, rho=rho, internal=internal, virial=virial, n_pairs=int(inside.sum()))
+    return ShearForces(f=f, rho=rho, internal=internal, virial=virial)
 
 
 def peculiar(x, v, rate: float, ylo: float = 0.0) -> np.ndarray:

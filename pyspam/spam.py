@@ -20,8 +20,9 @@ import numpy as np
 from .errors import ParameterError
 from .kernels import Lucy, check_positive
 from .neighbours import (NeighbourList, as_box, as_pairs, as_positions, build_neighbour_list,
-                         check_box_vs_cutoff, check_skin, needs_rebuild, neighbour_pairs,
-                         pair_components)
+                         check_box_vs_cutoff, check_sheared_box, check_skin, needs_rebuild,
+                         neighbour_pairs, pair_components, sheared_pairs)
+from .space import Box
 
 # --------------------------------------------------------------------------------------------------
 # densities and forces
@@ -51,16 +52,22 @@ def _kernel_terms(kernel, r, want_w: bool = True):
 
 
 def _setup(x, box, kernel, m, pairs):
+    """Checked inputs; ``box`` is the sides (2,) or a :class:`pyspam.space.Box` (a sheared
+    Lees-Edwards box included: the same sums, its own pairs and images)."""
     x = as_positions(x)
-    box = as_box(box)
     m = check_positive("m", m)
     radius = check_positive("kernel.radius", kernel.radius)
-    check_box_vs_cutoff(box, radius)
     n = x.shape[0]
-    if pairs is None:
-        i, j = neighbour_pairs(x, box, radius, 0.0)
+    if isinstance(box, Box) and box.tilt != 0.0:
+        if box.dim != 2:
+            raise ParameterError("box", "a 2D box", box.lengths)
+        check_sheared_box(box.sides, radius)
+        find = lambda: sheared_pairs(x, box.sides, box.tilt, radius)  # noqa: E731
     else:
-        i, j = as_pairs(pairs, n)
+        box = as_box(box.sides if isinstance(box, Box) else box)
+        check_box_vs_cutoff(box, radius)
+        find = lambda: neighbour_pairs(x, box, radius, 0.0)  # noqa: E731
+    i, j = find() if pairs is None else as_pairs(pairs, n)
     return x, box, m, n, i, j
 
 
@@ -130,6 +137,39 @@ def spam_accelerations(x, box, kernel, eos, m=1.0, pairs=None):
     rho : ndarray, shape (N,)
         Densities used, mass per area.
     """
+    a, rho, _ = _spam_sums(x, box, kernel, eos, m, pairs, False)
+    return a, rho
+
+
+def spam_forces_virial(x, box, kernel, eos, m=1.0, pairs=None):
+    """SPAM forces, densities and the pair virial (the sums of :func:`spam_accelerations`).
+
+    Parameters
+    ----------
+    x, box, kernel, eos, m, pairs
+        As in :func:`spam_accelerations`; ``box`` may be a tilted :class:`pyspam.space.Box`
+        (Lees-Edwards images, the shear scene).
+
+    Returns
+    -------
+    f : ndarray, shape (N, 2)
+        Forces ``m a_i``.
+    rho : ndarray, shape (N,)
+        Densities.
+    virial : ndarray, shape (3,)
+        ``sum_{i<j} r_ij F_ij`` components xx, xy, yy (energy units): the potential part of
+        ``P V``.
+    """
+    a, rho, (d0, d1, f0, f1) = _spam_sums(x, box, kernel, eos, m, pairs, True)
+    m = float(m)
+    virial = m * np.array([np.dot(d0, f0), np.dot(d0, f1), np.dot(d1, f1)])
+    return m * a, rho, virial
+
+
+def _spam_sums(x, box, kernel, eos, m, pairs, keep_pairs: bool):
+    """Accelerations and densities; with ``keep_pairs`` also the pair separations and the pair
+    accelerations ``(d0, d1, a0_ij, a1_ij)`` (for the virial). The operations of the accelerations
+    are the same either way (the same bits)."""
     x, box, m, n, i, j = _setup(x, box, kernel, m, pairs)
     dx0, dx1, r2 = pair_components(np.ascontiguousarray(x[:, 0]), np.ascontiguousarray(x[:, 1]), box, i, j)
     w, fr = _kernel_terms(kernel, np.sqrt(r2, out=r2))
@@ -151,13 +191,14 @@ def spam_accelerations(x, box, kernel, eos, m=1.0, pairs=None):
         coef *= m
         fr *= coef
     a = np.empty((n, 2))
+    kept = (dx0.copy(), dx1.copy()) if keep_pairs else None
     dx0 *= fr
     dx1 *= fr
     a[:, 0] = np.bincount(i, weights=dx0, minlength=n)
     a[:, 0] -= np.bincount(j, weights=dx0, minlength=n)
     a[:, 1] = np.bincount(i, weights=dx1, minlength=n)
     a[:, 1] -= np.bincount(j, weights=dx1, minlength=n)
-    return a, rho
+    return a, rho, (kept + (dx0, dx1) if keep_pairs else None)
 
 
 class SpamForce:
