@@ -2,19 +2,10 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import pytest
 
 from pyspam.runs import expand
 from pyspam.scenes import FreeExpansion
-
-
-def run_cli(*args, cwd=None):
-    """Run ``pyspam`` as a user would (a fresh Python process); return the CompletedProcess."""
-    return subprocess.run([sys.executable, "-m", "pyspam.cli", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=600)
 
 
 @pytest.fixture(scope="session")

@@ -6,7 +6,7 @@ import h5py
 import numpy as np
 import pytest
 
-from conftest import run_cli
+from helpers import run_cli, run_main
 from pyspam.analysis import SERIES
 from pyspam.results import read_results
 
@@ -131,16 +131,16 @@ def test_existing_output_is_never_overwritten(tmp_path):
     (["--cell", "hex", "--engine", "numpy"], "--cell must be square with --engine numpy"),
     (["--energy", "0.2"], "--energy must be above the lattice's internal energy"),
 ])
-def test_bad_expand_input(tmp_path, args, needle):
+def test_bad_expand_input(tmp_path, capsys, args, needle):
     out = tmp_path / "run"
-    p = run_cli("expand", *args, "--out", out)
-    assert p.returncode == 2
-    assert needle in p.stderr
-    assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+    code, _, err = run_main(["expand", *args, "--out", out], capsys)
+    assert code == 2
+    assert needle in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not out.exists()
 
 
-def test_bad_analyze_input(tmp_path):
+def test_bad_analyze_input(tmp_path, capsys):
     dump = tmp_path / "t.dump"
     dump.write_text("ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n2\nITEM: BOX BOUNDS pp pp pp\n"
                     "0 20\n0 20\n-0.5 0.5\nITEM: ATOMS id x y z\n1 1 1 0\n2 2 2 0\n")
@@ -150,7 +150,7 @@ def test_bad_analyze_input(tmp_path):
         ([dump, "--h", "0"], "--h must be a finite number > 0"),
     ]
     for args, needle in cases:
-        p = run_cli("analyze", *args, "--out", tmp_path / "r.h5")
-        assert p.returncode == 2, p.stderr
-        assert needle in p.stderr and len(p.stderr.strip().splitlines()) == 1
+        code, _, err = run_main(["analyze", *args, "--out", tmp_path / "r.h5"], capsys)
+        assert code == 2, err
+        assert needle in err and len(err.strip().splitlines()) == 1
         assert not (tmp_path / "r.h5").exists()

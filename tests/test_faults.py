@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import run_cli
+from helpers import run_cli, run_main
 from pyspam.results import read_results
 
 RUN = ["--side", 40, "--t-end", 2.0, "--frames", 41, "--quiet"]
@@ -126,13 +126,13 @@ def test_unstable_run_keeps_its_frames(tmp_path):
     assert (out / "log.lammps").exists() and (out / "in.lammps").exists()
 
 
-def test_resume_refusals(tmp_path, uninterrupted):
-    p = run_cli("expand", "--resume", uninterrupted["lammps"])
-    assert p.returncode == 2 and "already complete" in p.stderr
-    p = run_cli("expand", "--resume", tmp_path)
-    assert p.returncode == 2 and "holds no pyspam run" in p.stderr
-    p = run_cli("expand", "--resume", uninterrupted["lammps"], "--side", 8)
-    assert p.returncode == 2 and "--resume must be given alone" in p.stderr
+def test_resume_refusals(tmp_path, uninterrupted, capsys):
+    for argv, needle in ((["--resume", uninterrupted["lammps"]], "already complete"),
+                         (["--resume", tmp_path], "holds no pyspam run"),
+                         (["--resume", uninterrupted["lammps"], "--side", 8],
+                          "--resume must be given alone")):
+        code, _, err = run_main(["expand", *argv], capsys)
+        assert code == 2 and needle in err, err
 
 
 def test_hex_cell_resume_is_identical(tmp_path):

@@ -9,7 +9,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pyspam import cli
+from helpers import run_main
+
 from pyspam.results import read_results
 from pyspam.runs import expand
 from pyspam.scenes import FreeExpansion
@@ -21,15 +22,6 @@ FUZZ = settings(max_examples=30, deadline=None,
 numbers = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**6, 10**6))
 texts = st.one_of(numbers.map(str), st.text(max_size=12), st.sampled_from(["off", "1e400", "-0",
                                                                             "nan", "", " 3"]))
-
-
-def run_main(argv, capsys):
-    try:
-        code = cli.main([str(a) for a in argv])
-    except SystemExit as exc:  # argparse's own exit (usage errors)
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 VALID = {"side": st.integers(7, 9), "h": st.floats(2.0, 6.5), "dt": st.floats(0.02, 0.5),

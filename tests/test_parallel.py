@@ -20,7 +20,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import run_cli
+from helpers import run_cli
 from pyspam.results import read_results
 from pyspam.runs import expand
 from pyspam.scenes import FreeExpansion

@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import run_cli
+from helpers import run_cli, run_main
 from pyspam.results import read_results
 from pyspam.shear import Shear
 from pyspam.shear_engine import _lammps_run, chunk_ends, fluid_start
@@ -178,15 +178,15 @@ def test_interrupted_table_resumes(tmp_path):
     assert read_results(out / "eps-0.2" / "results.h5")[0]["resumed"] == 1
 
 
-def test_shear_resume_refusals(tmp_path, whole):
-    p = run_cli("shear", "--resume", whole)
-    assert p.returncode == 2 and "already complete" in p.stderr
-    p = run_cli("shear", "--resume", tmp_path)
-    assert p.returncode == 2 and "holds no pyspam shear run" in p.stderr
-    p = run_cli("shear", "--resume", whole, "--rate", 0.1)
-    assert p.returncode == 2 and "--resume must be given alone" in p.stderr
+def test_shear_resume_refusals(tmp_path, whole, capsys):
+    for argv, needle in ((["--resume", whole], "already complete"),
+                         (["--resume", tmp_path], "holds no pyspam shear run"),
+                         (["--resume", whole, "--rate", 0.1], "--resume must be given alone")):
+        code, _, err = run_main(["shear", *argv], capsys)
+        assert code == 2 and needle in err, err
     for bad in (0, -1, "nan"):
-        p = run_cli("shear", "--rate", 0.1, "--checkpoint-every", bad, "--out", tmp_path / "x")
-        assert p.returncode == 2 and "--checkpoint-every must be" in p.stderr, p.stderr
-        assert len(p.stderr.strip().splitlines()) == 1
+        code, _, err = run_main(["shear", "--rate", 0.1, "--checkpoint-every", bad, "--out",
+                                 tmp_path / "x"], capsys)
+        assert code == 2 and "--checkpoint-every must be" in err, err
+        assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()  # refused before anything was written
