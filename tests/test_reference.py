@@ -39,13 +39,14 @@ def test_numpy_forces_equal_stored_lepton_forces(forces):
 
 def test_analysis_reproduces_the_stored_series():
     """The analysis of the stored dump (MDAnalysis, float32 frames) gives the series pyspam stored
-    when it made the run, bit for bit: an analysis regression that needs no MD."""
+    when it made the run (bit for bit on the machine that made it; 1e-12 allows another CPU's
+    compiled sums to differ at round-off): an analysis regression that needs no MD."""
     with np.load(DATA / "expand_side8_series.npz") as z:
         ref = {k: z[k] for k in z.files}
     u = open_dump(DATA / "expand_side8.lammpstrj", dt=float(ref["dt"]))
     res = analyze_universe(u, Lucy(6.0), 1.0, None, float(ref["grid"]), float(ref["tau"]))
     for key in ("S_lab", "S_lag", "S_grid", "S_gibbs", "E_total", "K_comoving", "step"):
-        np.testing.assert_array_equal(res[key], ref[key], err_msg=key)
+        np.testing.assert_allclose(res[key], ref[key], rtol=1e-12, atol=1e-12, err_msg=key)
     assert ref["S_lag"][-1] > ref["S_lag"][0]  # the entropy rose (a run, not a constant)
 
 
