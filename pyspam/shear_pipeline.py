@@ -230,7 +230,7 @@ def report_lines(scene: Shear, attrs: dict) -> list[str]:
     lines.append(f"energy error {attrs['energy_error_max']:.1e} (LAMMPS PE + temp/deform KE + self "
                  f"terms vs target); multiplier vs shear work <zeta>/<zeta_gauss> - 1 = "
                  f"{attrs['work_balance']:.1e} (guarded: largest step energy error "
-                 f"{attrs['guard_step_error_max']:.1e}); table error "
+                 f"{attrs.get('guard_step_error_max', math.nan):.1e}); table error "
                  f"{attrs['table_energy_error']:.1e} energy")
     lines.append(f"run time:"
                  f" MD {attrs['wall_md']:.1f} s ({attrs['us_per_step']:.0f} us/step), total "
