@@ -35,9 +35,9 @@ from pyspam.shear import Shear
 from pyspam.shear_pipeline import RESULTS_FILE, shear
 
 HERE = Path(__file__).resolve().parent
-#: (rate, time): eps = 0.1 at the paper's 30000; the other rates at 3x analysis/table1.py's
-DEFAULT_RUNS = ("0.1:30000", "0.1:3000", "0.05:2400", "0.02:4800", "0.01:9000", "0.005:12000",
-                "0.0005:15000")
+#: (rate, time): eps = 0.1 at the paper's 30000 (and the issue's 3000 check); the other rates at
+#: 3x analysis/table1.py's (eps = 0.0005 at 15000, 0.6 h of a free core, was not run yet)
+DEFAULT_RUNS = ("0.1:30000", "0.1:3000", "0.05:2400", "0.02:4800", "0.01:9000", "0.005:12000")
 #: the identity the issue asks of the whole run, and of the 3000-unit check at eps = 0.1
 IDENTITY_GOAL = 1e-4
 
@@ -47,9 +47,9 @@ BEFORE_AFTER = [
     ("`pyspam shear --rate 0.1 --time 1500 --side 12` (N = 144)", "0.1741 ± 0.07", "-1.4e-01",
      "0.294 ± 0.003", "-1.3e-09"),
     ("`pyspam shear --rate 0.1 --time 1500` (N = 1024; issue 12)", "0.1595 ± 0.069", "-1.5e-01",
-     "see the 3000 row below", ""),
+     "not rerun (the runs below go longer)", ""),
     ("`pyspam shear --rate 0.1 --time 3000` (N = 1024; issue 12)", "0.0013", "order 1",
-     "see the 3000 row below", ""),
+     "0.308 ± 0.0014", "-3.3e-09"),
 ]
 #: the period-2 amplitude of zeta before the fix (numpy engine, N = 144, eps = 0.1, the start of
 #: the first row above; half the difference of the even- and odd-step means over 10 time units)
@@ -128,7 +128,7 @@ def report(rows: list[dict]) -> list[str]:
               "error | energy error (LAMMPS) | us/step |", "|---|---|---|---|---|---|---|"]
     for a in rows:
         step = (f"{a['guard_step_error_max']:.1e}" if "guard_step_error_max" in a
-                else "(run made before the guard)")
+                else "(started with the fixed scheme before the guard was added)")
         lines.append(f"| {a['rate']:g} | {a['time']:g} | {a['work_balance']:.1e} | "
                      f"{a['identity_whole_run']:.1e} | {step} | "
                      f"{a['energy_error_max']:.1e} | {a['us_per_step']:.0f} |")
