@@ -1,5 +1,9 @@
 """Engine layer, LAMMPS: run the Lucy-potential MD in-process through the LAMMPS Python module.
 
+The runs live here (:func:`run_free_expansion`, :func:`lammps_forces`, :func:`sample_trajectory`);
+starting LAMMPS, templates, input files and the dump's life cycle are :mod:`pyspam.lammps_session`,
+whose names this module re-exports.
+
 Data flow: a scene's initial state goes to LAMMPS as a ``read_data`` file, the input is a template
 from ``lammps_inputs/`` filled with validated numbers only (:func:`fill_template`), and every
 command LAMMPS runs is also written, in order, to ``in.lammps`` in the run directory, so that file is
@@ -22,17 +26,8 @@ order.
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
-import functools
-import importlib.metadata
-import importlib.resources
 import json
 import math
-import numbers
-import os
-import re
-import string
 import threading
 import time
 from dataclasses import dataclass, field
@@ -40,298 +35,25 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import LammpsError, ParameterError, SetupError
+from .errors import LammpsError
+from .lammps_session import (BALANCE, BALANCE_EVERY, BALANCE_THRESHOLD, DATA_FILE, DUMP_FILE,
+                             DUMP_PART, INPUT_FILE, LOG_FILE, SHARED_INPUT, LammpsSession,
+                             balance_commands, check_close_pairs, fill_template, finalize_dump,
+                             lammps_version, load_lammps, mpi_world, omp_commands, reopen_dump,
+                             setup_commands, write_data_file)
 from .results import write_json_atomic, write_npz_atomic
 from .table import LeptonSpec, TableSpec
 
-INPUT_FILE = "in.lammps"
-LOG_FILE = "log.lammps"
-DATA_FILE = "initial.data"
-DUMP_FILE = "trajectory.lammpstrj"
-DUMP_PART = DUMP_FILE + ".part"
+#: the runs here, and the session layer's names that callers have always imported from here
+__all__ = ["MDResult", "run_free_expansion", "lammps_forces", "sample_trajectory",
+           "CHECKPOINT_FILE", "CHECKPOINT_RESTARTS", "BALANCE", "BALANCE_EVERY",
+           "BALANCE_THRESHOLD", "DATA_FILE", "DUMP_FILE", "DUMP_PART", "INPUT_FILE", "LOG_FILE",
+           "SHARED_INPUT", "LammpsSession", "balance_commands", "check_close_pairs",
+           "fill_template", "finalize_dump", "lammps_version", "load_lammps", "mpi_world",
+           "omp_commands", "reopen_dump", "setup_commands", "write_data_file"]
+
 CHECKPOINT_FILE = "checkpoint.json"
 CHECKPOINT_RESTARTS = ("checkpoint-a.restart", "checkpoint-b.restart")
-
-#: strings allowed into a template: one word of letters, digits and ``_ . -`` (file names we chose,
-#: style names from fixed lists). Anything else (spaces, quotes, ``$``, ``&``, ``#``) is refused.
-_WORD = re.compile(r"[A-Za-z][A-Za-z0-9_.\-]*\Z")
-
-_lammps_class = None
-_world = (0, 1)
-
-#: how LAMMPS divides the box among MPI ranks: its default brick grid ("none"), recursive coordinate
-#: bisection once at the start ("static"), or at the start and every BALANCE_EVERY steps ("dynamic")
-BALANCE = ("none", "static", "dynamic")
-BALANCE_EVERY = 100
-#: dynamic rebalancing happens when max/mean atoms per rank exceeds this
-BALANCE_THRESHOLD = 1.05
-#: under MPI, rank 0 writes the commands only it can build here; every rank then ``include``s it
-SHARED_INPUT = "shared_commands.in"
-
-
-def load_lammps():
-    """Return the ``lammps.lammps`` class, with the MPI library it links to loaded first.
-
-    Raises
-    ------
-    SetupError
-        If the ``lammps`` module or ``libmpi.so.12`` cannot be found or loaded; the message says
-        what is missing and how to install it.
-    """
-    global _lammps_class, _world
-    if _lammps_class is not None:
-        return _lammps_class
-    libmpi = None
-    try:
-        for f in importlib.metadata.files("mpich") or ():
-            if str(f).endswith("libmpi.so.12"):
-                libmpi = Path(f.locate()).resolve()
-                break
-    except importlib.metadata.PackageNotFoundError:
-        pass
-    # OpenMP threads (--threads) that sleep rather than spin while waiting: on a machine whose
-    # cores are shared, spinning threads lose their core and every step waits (measured in
-    # benchmarks/RESULTS.md); libgomp reads this once, when the LAMMPS library loads it below.
-    # No effect on runs without the /omp styles; OMP_WAIT_POLICY=active in the environment wins.
-    os.environ.setdefault("OMP_WAIT_POLICY", "passive")
-    if libmpi is not None:
-        try:
-            ctypes.CDLL(str(libmpi), mode=ctypes.RTLD_GLOBAL)
-        except OSError as exc:
-            raise SetupError(f"cannot load the MPI library {libmpi}: {exc}") from None
-    try:
-        from lammps import lammps
-    except ImportError as exc:
-        raise SetupError(
-            f"the LAMMPS Python module is missing ({exc}); install it with pip install 'lammps[mpi]'"
-        ) from None
-    try:  # a throw-away instance proves the shared library loads
-        probe = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
-        _world = (int(probe.extract_setting("world_rank")),
-                  int(probe.extract_setting("world_size")))
-        probe.close()
-    except OSError as exc:
-        hint = "" if libmpi else " (the mpich wheel is not installed: pip install 'lammps[mpi]')"
-        raise SetupError(f"LAMMPS cannot start: {exc}{hint}") from None
-    _lammps_class = lammps
-    return lammps
-
-
-def mpi_world() -> tuple[int, int]:
-    """``(rank, size)`` of this process in LAMMPS's MPI world: ``(0, 1)`` unless Python itself runs
-    under ``mpiexec``, where the ranks together run one decomposed simulation."""
-    load_lammps()
-    return _world
-
-
-def omp_commands(threads: int) -> list[str]:
-    """The commands that give LAMMPS ``threads`` OpenMP threads per rank (none for 1 thread)."""
-    return fill_template("omp", {"threads": int(threads)}) if int(threads) > 1 else []
-
-
-def balance_commands(balance: str) -> list[str]:
-    """The load-balancing commands of ``balance`` (one of :data:`BALANCE`; none for ``"none"``)."""
-    if balance not in BALANCE:
-        raise ParameterError("balance", f"one of {', '.join(BALANCE)}", balance)
-    if balance == "none":
-        return []
-    lines = fill_template("balance", {"threshold": 1.0})
-    if balance == "dynamic":
-        lines += fill_template("balance_dynamic", {"every": BALANCE_EVERY,
-                                                   "threshold": BALANCE_THRESHOLD})
-    return lines
-
-
-@functools.lru_cache(maxsize=1)
-def lammps_version() -> str:
-    """LAMMPS version as ``YYYYMMDD`` (of the loaded library; asked once per process)."""
-    lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
-    try:
-        return str(lmp.version())
-    finally:
-        lmp.close()
-
-
-def _format_value(name: str, value) -> str:
-    if isinstance(value, bool):
-        raise TypeError(f"template value {name} is a bool")
-    if isinstance(value, numbers.Integral):
-        return str(int(value))
-    if isinstance(value, numbers.Real):
-        if not math.isfinite(value):
-            raise ParameterError(name, "a finite number", value)
-        return f"{float(value):.17g}"
-    if isinstance(value, str) and _WORD.match(value):
-        return value
-    raise TypeError(f"template value {name}={value!r} is neither a number nor a plain word")
-
-
-def fill_template(name: str, values: dict) -> list[str]:
-    """Fill the template ``lammps_inputs/<name>.in`` with typed values; return its command lines.
-
-    Only ints, finite floats (written at full precision) and single plain words (pyspam's own file
-    and style names) are accepted, and every ``{slot}`` must be given.
-    """
-    text = importlib.resources.files("pyspam.lammps_inputs").joinpath(f"{name}.in").read_text()
-    slots = {f for _, f, _, _ in string.Formatter().parse(text) if f}
-    missing, extra = slots - values.keys(), values.keys() - slots
-    if missing or extra:
-        raise KeyError(f"template {name}: missing {sorted(missing)}, unknown {sorted(extra)}")
-    filled = text.format(**{k: _format_value(k, v) for k, v in values.items()})
-    return filled.splitlines()
-
-
-@contextlib.contextmanager
-def _working_directory(path: Path):
-    old = Path.cwd()
-    os.chdir(path)
-    try:
-        yield
-    finally:
-        os.chdir(old)
-
-
-class LammpsSession:
-    """One in-process LAMMPS instance working in a run directory.
-
-    Every command sent with :meth:`command` is appended to ``in.lammps`` before LAMMPS runs it. A
-    LAMMPS error becomes a one-line :class:`~pyspam.errors.LammpsError` with LAMMPS's message.
-    Use as a context manager; LAMMPS's working directory is the run directory while it is open.
-    """
-
-    def __init__(self, run_dir, *, append: bool = False):
-        self.run_dir = Path(run_dir).resolve()
-        self._stack = contextlib.ExitStack()
-        self.lmp = None
-        self.append = append
-
-    def __enter__(self):
-        lammps = load_lammps()
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        self._stack.enter_context(_working_directory(self.run_dir))
-        self.rank, self.nprocs = mpi_world()
-        # in.lammps is Python's record of the commands: under MPI rank 0 alone writes it
-        self._input = self._stack.enter_context(
-            open(INPUT_FILE if self.rank == 0 else os.devnull, "a" if self.append else "w"))
-        if self.append:  # a resumed run continues the log rather than replacing it
-            self.lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
-            self.lmp.command(f"log {LOG_FILE} append")
-        else:
-            self.lmp = lammps(cmdargs=["-log", LOG_FILE, "-screen", "none", "-nocite"])
-        self._stack.callback(self.lmp.close)
-        return self
-
-    def close_dumps(self) -> None:
-        """Flush and close LAMMPS's dump files (so they can be finalised while LAMMPS lives)."""
-        try:
-            self.command("undump trajectory")
-        except LammpsError:
-            pass  # no dump defined yet
-
-    def __exit__(self, *exc):
-        self._stack.close()
-        return False
-
-    def command(self, line: str) -> None:
-        """Run one LAMMPS command (also recorded in ``in.lammps``)."""
-        self._input.write(line + "\n")
-        self._input.flush()
-        if not line.strip() or line.lstrip().startswith("#"):
-            return
-        self._run(line)
-
-    def _run(self, line: str) -> None:
-        try:
-            self.lmp.command(line)
-        except Exception as exc:  # LAMMPS raises a plain Exception("ERROR ...")
-            msg = " ".join(str(getattr(exc, "message", exc)).split())
-            err = LammpsError(f"LAMMPS error: {msg}")
-            # an error on one rank only (LAMMPS's error->one): the other ranks cannot go on
-            err.mpi_abort = type(exc).__name__ == "MPIAbortException"
-            raise err from None
-
-    def commands(self, lines) -> None:
-        for line in lines:
-            self.command(line)
-
-    def shared_commands(self, lines) -> None:
-        """Run commands that only rank 0 could build (from files it alone wrote); serially the
-        same as :meth:`commands`. Under MPI, rank 0 records them in ``in.lammps`` and writes them
-        to :data:`SHARED_INPUT`, and every rank ``include``s that file: LAMMPS reads it on rank 0
-        and broadcasts each line, so the other ranks' ``lines`` are ignored."""
-        if self.nprocs == 1:
-            return self.commands(lines)
-        shared = Path(SHARED_INPUT)
-        if self.rank == 0:
-            self._input.write("".join(line + "\n" for line in lines))
-            self._input.flush()
-            shared.write_text("".join(line + "\n" for line in lines))
-        try:
-            self._run(f"include {SHARED_INPUT}")
-        finally:
-            if self.rank == 0:
-                shared.unlink(missing_ok=True)
-
-    def atoms_per_rank(self) -> list[int]:
-        """Atoms each MPI rank owns now (a collective; uses the ``owner`` compute of ``mpi.in``)."""
-        owner = np.ctypeslib.as_array(self.lmp.gather("c_owner", 1, 1))
-        return np.bincount(owner.astype(np.int64), minlength=self.nprocs).tolist()
-
-    def thermo(self, keyword: str) -> float:
-        return float(self.lmp.get_thermo(keyword))
-
-    def atoms_by_id(self, name: str, ncols: int = 2) -> np.ndarray:
-        """Per-atom array ``name`` (``"x"``, ``"v"``), local atoms ordered by id, float64 copy.
-
-        Under MPI every atom, gathered from all ranks in id order (a collective: all ranks call it).
-        """
-        if self.nprocs > 1:
-            n = self.lmp.get_natoms()
-            data = np.ctypeslib.as_array(self.lmp.gather_atoms(name, 1, 3)).reshape(n, 3)
-            return np.array(data[:, :ncols], dtype=np.float64)
-        n = self.lmp.extract_setting("nlocal")
-        ids = np.array(self.lmp.numpy.extract_atom("id")[:n], dtype=np.int64)
-        data = np.array(self.lmp.numpy.extract_atom(name)[:n, :ncols], dtype=np.float64)
-        return data[np.argsort(ids)]
-
-    def set_positions(self, x_by_id: np.ndarray) -> None:
-        """Overwrite the atoms' x and y with ``x_by_id`` (N, 2), rows in id order (a collective
-        under MPI). A resumed triclinic run needs it: ``read_restart`` maps positions to box
-        units and back, which changes their last bits."""
-        n = int(self.lmp.get_natoms())
-        data = self.lmp.gather_atoms("x", 1, 3)
-        view = np.ctypeslib.as_array(data).reshape(n, 3)
-        view[:, :2] = np.asarray(x_by_id, dtype=np.float64)
-        self.lmp.scatter_atoms("x", 1, 3, data)
-
-
-def write_data_file(path, x, v, box_lo, box_hi, tilt: float = 0.0) -> None:
-    """Write a LAMMPS ``atomic`` data file with positions and velocities at full precision.
-
-    Parameters
-    ----------
-    x, v : ndarray, shape (N, 2)
-        Positions (inside the box) and velocities; atom ids are ``1..N`` in row order.
-    box_lo, box_hi : array_like, shape (2,)
-        Box bounds in x and y (of the untilted box, LAMMPS's convention).
-    tilt : float
-        xy tilt of a triclinic cell (0: orthorhombic).
-    """
-    n = len(x)
-    ids = np.arange(1, n + 1)
-    with open(path, "w") as fh:
-        fh.write(f"pyspam initial state\n\n{n} atoms\n1 atom types\n\n")
-        for lo, hi, ax in zip(box_lo, box_hi, "xy"):
-            fh.write(f"{float(lo):.17g} {float(hi):.17g} {ax}lo {ax}hi\n")
-        fh.write("-0.5 0.5 zlo zhi\n")
-        if tilt:
-            fh.write(f"{float(tilt):.17g} 0 0 xy xz yz\n")
-        fh.write("\nAtoms # atomic\n\n")
-        np.savetxt(fh, np.column_stack([ids, np.ones(n), x, np.zeros(n)]),
-                   fmt=["%d", "%d", "%.17g", "%.17g", "%.17g"])
-        fh.write("\nVelocities\n\n")
-        np.savetxt(fh, np.column_stack([ids, v, np.zeros(n)]),
-                   fmt=["%d", "%.17g", "%.17g", "%.17g"])
 
 
 @dataclass
@@ -362,43 +84,6 @@ class MDResult:
         return (self.E_total - self.E_total[0]) / self.E_total[0]
 
 
-def check_close_pairs(x, box_lo, box_hi, pair: TableSpec | LeptonSpec, tilt: float = 0.0) -> None:
-    """Refuse, before LAMMPS starts, a state LAMMPS cannot evaluate: a pair closer than the table's
-    first point (LAMMPS would abort), or exactly coincident particles for Lepton (NaN force)."""
-    from scipy.spatial import cKDTree
-
-    from .analysis import hex_as_rectangle, wrap
-    from .errors import PyspamError
-
-    r_min = getattr(pair, "r_inner", 0.0)
-    box = np.asarray(box_hi, float) - np.asarray(box_lo, float)
-    xw = np.asarray(x, float) - box_lo
-    if tilt:
-        xw, box = hex_as_rectangle(xw, box, tilt)  # pairs appear twice there: only counts change
-    xw = wrap(xw, box)
-    close = cKDTree(xw, boxsize=box).query_pairs(max(r_min, 1e-12), output_type="ndarray")
-    if len(close):
-        i, j = close[0]
-        raise PyspamError(
-            f"particles {i + 1} and {j + 1} (and {len(close) - 1} more pairs) are closer than "
-            f"{max(r_min, 1e-12):g} at the start: LAMMPS's {pair.pair_style} cannot evaluate them "
-            "(the table's first point / Lepton's (dE/dr)/r); the numpy engine (--engine numpy) "
-            "is exact for coincident particles")
-
-
-def setup_commands(run_dir, x, v, box_lo, box_hi, pair: TableSpec | LeptonSpec,
-                   tilt: float = 0.0) -> list[str]:
-    """Write the data file (and the pair table) into ``run_dir``; return the commands that define
-    the system and its pair potential (``system.in`` then the pair's template). A state with
-    pairs LAMMPS cannot evaluate is refused first (:func:`check_close_pairs`)."""
-    check_close_pairs(x, box_lo, box_hi, pair, tilt)
-    Path(run_dir).mkdir(parents=True, exist_ok=True)
-    write_data_file(Path(run_dir) / DATA_FILE, x, v, box_lo, box_hi, tilt)
-    pair.prepare(run_dir)
-    return (fill_template("system", {"data_file": DATA_FILE, "m": pair.m})
-            + fill_template(pair.template, pair.template_values()))
-
-
 def _explain(exc: LammpsError, dt: float, h: float, rho_max: float, v_max: float) -> LammpsError:
     """Add what to change to the LAMMPS errors a free expansion can meet."""
     from .stability import stable_dt, suggested_dt
@@ -415,45 +100,6 @@ def _explain(exc: LammpsError, dt: float, h: float, rho_max: float, v_max: float
     out = LammpsError(f"{msg}; {hint}")
     out.mpi_abort = getattr(exc, "mpi_abort", False)
     return out
-
-
-def finalize_dump(run_dir, n_atoms: int, keep_frames: int | None = None) -> int:
-    """Move the dump being written (``.part``) to its final name, cut to whole frames (at most
-    ``keep_frames``); returns the number of frames kept. A reader never sees a half-written
-    frame under the final name."""
-    run_dir = Path(run_dir)
-    part, final = run_dir / DUMP_PART, run_dir / DUMP_FILE
-    if not part.exists():
-        return 0
-    per_frame = n_atoms + 9
-    with open(part, "rb+") as fh:
-        offset, lines = 0, 0
-        kept = 0
-        for line in fh:
-            lines += 1
-            offset += len(line)
-            if lines % per_frame == 0:
-                kept += 1
-                good = offset
-                if keep_frames is not None and kept >= keep_frames:
-                    break
-        if kept == 0:
-            good = 0
-        fh.truncate(good)
-    os.replace(part, final)
-    return kept
-
-
-def reopen_dump(run_dir, n_atoms: int, keep_frames: int) -> int:
-    """Before a resumed run: cut the dump to its first ``keep_frames`` whole frames (those up to
-    the checkpoint) and move it back to ``.part`` for appending; returns the frames kept."""
-    run_dir = Path(run_dir)
-    if (run_dir / DUMP_FILE).exists():
-        os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
-    kept = finalize_dump(run_dir, n_atoms, keep_frames=keep_frames)
-    if (run_dir / DUMP_FILE).exists():
-        os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
-    return kept
 
 
 def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | LeptonSpec, dt: float,

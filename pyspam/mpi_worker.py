@@ -267,9 +267,9 @@ def run_mpi(run_dir, x, v, box_lo, box_hi, *, table, nprocs: int, progress=None,
 
 
 def _rank() -> int:
-    from . import lammps_engine
+    from . import lammps_session
 
-    rank = lammps_engine._world[0] if lammps_engine._lammps_class is not None else None
+    rank = lammps_session._world[0] if lammps_session._lammps_class is not None else None
     if rank is None:  # LAMMPS never started: the launcher's own variables
         for var in ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "PMIX_RANK", "SLURM_PROCID"):
             if os.environ.get(var, "").isdigit():

@@ -76,7 +76,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import LammpsError
-from .lammps_engine import LammpsSession, fill_template, setup_commands
+from .lammps_session import LammpsSession, fill_template, setup_commands
 from .neighbours import wrap_positions
 from .spam import density
 from .numpy_shear import (ShearGuard, constrain_full_step, half_kick_force, reduce_tilt,
@@ -356,7 +356,7 @@ def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, p
     wrapped at box flips): only for the study that shows the consequence.
     """
     from .errors import InstabilityError, Interrupted
-    from .lammps_engine import DUMP_PART, finalize_dump, reopen_dump
+    from .lammps_session import DUMP_PART, finalize_dump, reopen_dump
 
     run_dir = Path(run_dir).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -591,7 +591,7 @@ def measure_sllod_coupling(workdir, rate: float = 0.1, n: int = 400) -> dict:
     switched off by a huge damping time) and for fix nve with the Lees-Edwards box (pyspam's
     construction without the multiplier). SLLOD is alpha = 1; LAMMPS 22 Jul 2025's nvt/sllod
     gives 2 (the isothermal discrepancy of issue 5, fixed upstream in PR #4781)."""
-    from .lammps_engine import write_data_file
+    from .lammps_session import write_data_file
 
     workdir = Path(workdir).resolve()
     workdir.mkdir(parents=True, exist_ok=True)
