@@ -15,10 +15,44 @@ def validation(tmp_path_factory):
     return validate(16, tmp_path_factory.mktemp("val") / "v", progress=lambda m: None)
 
 
+#: each check's figure against a bound stated here, not read from pyspam's own pass flags (which
+#: could be loosened without a test failing); measured figures at side 16 in the comments
+PINNED = {
+    # table force error about 1e-4 of the largest force (0.1): 1.1e-7 (lattice), 3.1e-6 (disordered)
+    "forces, lattice: numpy vs LAMMPS table": ("<", 1e-5),
+    "forces, disordered: numpy vs LAMMPS table": ("<", 1e-5),
+    # SPAM form against the exact pair potential: round-off (5e-16, 1.8e-15)
+    "forces, lattice: numpy vs LAMMPS lepton": ("<", 1e-13),
+    "forces, disordered: numpy vs LAMMPS lepton": ("<", 1e-13),
+    "trajectories: separation after the first sample": ("<", 1e-12),  # 1.1e-14
+    "trajectories: exponential growth (chaos) fit, r": (">", 0.95),  # 0.997
+    "largest Lyapunov exponent estimate": ("in", (0.03, 0.2)),  # 0.075 (NOTES: about 0.08)
+    "expansion: total energy, LAMMPS vs numpy": ("<", 1e-6),  # 4.4e-9
+    "expansion: S_lab, LAMMPS vs numpy": ("<", 1e-5),  # 3.0e-7
+    "expansion: S_lag, LAMMPS vs numpy": ("<", 1e-5),  # 1.9e-7
+    "expansion: S_grid, LAMMPS vs numpy": ("<", 1e-5),  # 1.0e-7
+    "expansion: S_gibbs, LAMMPS vs numpy": ("<", 1e-5),  # 1.4e-7
+    "convergence order, numpy rk4 (cluster, pairs inside h)": ("in", (3.8, 4.2)),  # 3.98
+    "convergence order, numpy verlet (cluster, pairs inside h)": ("in", (1.9, 2.1)),  # 2.00
+    # pairs crossing h, where the third derivative of w jumps: RK4 drops to order 3 (NOTES): 3.07
+    "convergence order, numpy rk4 (free expansion)": ("in", (2.8, 4.2)),
+    "convergence order, LAMMPS verlet (lepton, free expansion)": ("in", (1.9, 2.1)),  # 2.00
+    "time reversal, LAMMPS verlet (100 steps)": ("<", 1e-12),  # 3.6e-15
+    "time reversal, numpy verlet (100 steps)": ("<", 1e-12),  # 1.1e-14
+}
+
+
 def test_every_check_passes(validation):
     checks, run_dir = validation
     failed = [(c.name, c.figure, c.bound) for c in checks if c.passed is False]
     assert not failed
+    by_name = {c.name: c.figure for c in checks}
+    assert set(by_name) == set(PINNED)
+    for name, (op, bound) in PINNED.items():
+        fig = by_name[name]
+        ok = {"<": lambda: fig < bound, ">": lambda: fig > bound,
+              "in": lambda: bound[0] < fig < bound[1]}[op]()
+        assert ok, (name, fig, op, bound)
     names = " ".join(c.name for c in checks)
     for what in ("numpy vs LAMMPS table", "numpy vs LAMMPS lepton", "trajectories",
                  "expansion: S_lag", "convergence order, numpy rk4", "time reversal, LAMMPS"):
