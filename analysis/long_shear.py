@@ -36,8 +36,9 @@ from pyspam.shear_pipeline import RESULTS_FILE, shear
 
 HERE = Path(__file__).resolve().parent
 #: (rate, time): eps = 0.1 at the paper's 30000 (and the issue's 3000 check); the other rates at
-#: 3x analysis/table1.py's (eps = 0.0005 at 15000, 0.6 h of a free core, was not run yet)
-DEFAULT_RUNS = ("0.1:30000", "0.1:3000", "0.05:2400", "0.02:4800", "0.01:9000", "0.005:12000")
+#: 3x analysis/table1.py's
+DEFAULT_RUNS = ("0.1:30000", "0.1:3000", "0.05:2400", "0.02:4800", "0.01:9000", "0.005:12000",
+                "0.0005:15000")
 #: the identity the issue asks of the whole run, and of the 3000-unit check at eps = 0.1
 IDENTITY_GOAL = 1e-4
 
