@@ -79,8 +79,8 @@ from .errors import LammpsError
 from .lammps_session import LammpsSession, fill_template, setup_commands
 from .neighbours import wrap_positions
 from .spam import density
-from .numpy_shear import (ShearGuard, constrain_full_step, half_kick_force, reduce_tilt,
-                          run_shear)
+from .numpy_shear import (ShearGuard, constrain_full_step, half_kick_force, peculiar,
+                          reduce_tilt, run_shear)
 from .results import write_json_atomic, write_npz_atomic
 from .shear import DEFAULT_CHUNKS, NEIGHBOUR_SKIN, QUANTITIES, Shear
 from .table import TableSpec
@@ -225,8 +225,7 @@ class GaussianErgostat:
                          float(vir[3]) * self.volume)
         m, rate = self.m, self.rate
         if self.last_step is None:  # set-up of the first run: v is a full-step velocity
-            c = np.array(v)
-            c[:, 0] -= rate * (xy[:, 1] - self.ylo)
+            c = peculiar(xy, v, rate, self.ylo)
             if self.k_fixed is None:
                 self.k_fixed = 0.5 * m * float(np.sum(c * c))
             fe, _ = half_kick_force(c, f, vxy, rate, m, self.ensemble, self.coupling)

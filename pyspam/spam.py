@@ -62,12 +62,14 @@ def _setup(x, box, kernel, m, pairs):
         if box.dim != 2:
             raise ParameterError("box", "a 2D box", box.lengths)
         check_sheared_box(box.sides, radius)
-        find = lambda: sheared_pairs(x, box.sides, box.tilt, radius)  # noqa: E731
+        if pairs is None:
+            pairs = sheared_pairs(x, box.sides, box.tilt, radius)
     else:
         box = as_box(box.sides if isinstance(box, Box) else box)
         check_box_vs_cutoff(box, radius)
-        find = lambda: neighbour_pairs(x, box, radius, 0.0)  # noqa: E731
-    i, j = find() if pairs is None else as_pairs(pairs, n)
+        if pairs is None:
+            pairs = neighbour_pairs(x, box, radius, 0.0)
+    i, j = as_pairs(pairs, n)
     return x, box, m, n, i, j
 
 
