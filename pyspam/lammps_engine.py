@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import json
 import math
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import LammpsError
+from .lammps_loop import ChunkActions, ChunkLoop
 from .lammps_session import (BALANCE, BALANCE_EVERY, BALANCE_THRESHOLD, DATA_FILE, DUMP_FILE,
                              DUMP_PART, INPUT_FILE, LOG_FILE, SHARED_INPUT, LammpsSession,
                              balance_commands, check_close_pairs, fill_template, finalize_dump,
@@ -102,6 +102,67 @@ def _explain(exc: LammpsError, dt: float, h: float, rho_max: float, v_max: float
     return out
 
 
+class _FrameActions(ChunkActions):
+    """The free expansion's actions: one chunk per dumped frame, then its thermo, a checkpoint
+    (a restart file and ``checkpoint.json`` with the thermo so far) and progress; the energy
+    guard (``lammps_inputs/guard.in``) from the first frame on, its reference the energy there."""
+
+    def __init__(self, s, run_dir, rec, *, e0, e_self, m, threshold, dump_every, frames, tilt,
+                 rank0, first, extra, progress, explain, unstable):
+        self.s, self.run_dir, self.rec = s, run_dir, rec
+        self.e0, self.e_self, self.m, self.threshold = e0, e_self, m, threshold
+        self.dump_every, self.frames, self.tilt = dump_every, frames, tilt
+        self.rank0, self.first, self.extra, self.progress = rank0, first, extra, progress
+        self.explain, self.unstable = explain, unstable
+        self.guarded = False
+
+    def before_run(self, loop, k, end):
+        if self.e0 is not None and not self.guarded and math.isfinite(self.threshold):
+            self.s.commands(fill_template("guard", {
+                "e_self": self.e_self, "e0": self.e0, "threshold": self.threshold,
+                "check_every": max(1, min(int(self.dump_every), 10))}))
+            self.guarded = True
+
+    def failure(self, loop, step, end):
+        if step != end and loop.stop_requested():
+            return None  # the signal's stop: the loop raises Interrupted
+        if self.guarded and (step != end or self.s.lmp.extract_variable("unstable") > 0.5):
+            # fix halt stopped the run, or the chunk ended on the step it would have
+            drift = self.s.lmp.extract_variable("e_drift")
+            what = (f"energy error {drift:.2e} > {self.threshold:g}" if math.isfinite(drift)
+                    else "the energy is not finite")
+            return self.unstable(step, what)
+        return None
+
+    def after_chunk(self, loop, frame, step):
+        s, rec = self.s, self.rec
+        if loop.collective and frame == self.first:
+            self.extra["atoms_per_rank_start"] = s.atoms_per_rank()
+        if frame == 0:
+            self.e0 = s.thermo("pe") + s.thermo("ke") + self.e_self
+        rec["step"].append(step)
+        rec["pe"].append(s.thermo("pe"))
+        rec["press"].append(s.thermo("press"))
+        # KE summed here in id order: LAMMPS's own reduction (in memory order) can differ in the
+        # last bit after a restart, and resumed runs must be bit-identical
+        vel = s.atoms_by_id("v")
+        rec["ke"].append(0.5 * self.m * float(np.sum(vel * vel)))
+        restart = CHECKPOINT_RESTARTS[frame % 2]
+        s.command(f"write_restart {restart}")
+        positions = None
+        if self.tilt:  # the positions read_restart would round-trip (set_positions)
+            positions = restart.replace(".restart", ".x.npz")
+            x_now = s.atoms_by_id("x")
+            if self.rank0:
+                write_npz_atomic(self.run_dir / positions, x=x_now)
+        if self.rank0:
+            write_json_atomic(self.run_dir / CHECKPOINT_FILE, {
+                "frame": frame, "checkpoint_step": step, "restart_file": restart, "e0": self.e0,
+                "positions_file": positions, "wall_md": loop.wall, **rec})
+        if self.progress is not None:
+            self.progress(frame + 1, self.frames)
+
+
 def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | LeptonSpec, dt: float,
                        dump_every: int, frames: int, skin: float = 1.0, progress=None,
                        energy_threshold: float | None = None, rho_max: float = 1.0,
@@ -160,7 +221,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
 
     Serially (one rank, one thread) the commands are exactly those of a run without these options.
     """
-    from .errors import InstabilityError, Interrupted
+    from .errors import InstabilityError
     from .stability import ENERGY_THRESHOLD, instability_message
 
     run_dir = Path(run_dir).resolve()  # LAMMPS works inside it; relative paths would break
@@ -198,7 +259,6 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
                                               "dump_delay": ckpt["checkpoint_step"] + 1
                                               if resume else 0})
     lines += balance_commands(balance)
-    on_signal = None
     extra = {"np": 1, "threads": int(threads), "balance": balance}
     with LammpsSession(run_dir, append=resume) as s:
         version = str(s.lmp.version())
@@ -206,107 +266,28 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
         extra["np"] = s.nprocs
         if collective:
             lines += fill_template("mpi", {"check_every": max(1, min(int(dump_every), 10))})
-        # Under MPI the signal watcher may touch LAMMPS only while a run is going (defining
-        # variables at the same time corrupts the input being broadcast: seen); between runs the
-        # main thread passes the signal on (sync_stop)
-        running, lock = [False], threading.Lock()
-
-        def sync_stop() -> None:
-            if collective and stop is not None and stop.requested:
-                s.lmp.set_internal_variable("stop_request", 1.0)
-
-        def set_running(flag: bool) -> None:
-            with lock:  # never while the watcher is inside LAMMPS
-                running[0] = flag
-
-        def watcher_stop() -> None:
-            with lock:
-                if running[0]:
-                    sync_stop()
-
-        if stop is not None:
-            on_signal = watcher_stop if collective else s.lmp.force_timeout
-            stop.on_signal(on_signal)
-
-        def stop_requested() -> bool:
-            if collective:  # the largest stop_request over the ranks: the same on every rank
-                sync_stop()
-                return s.lmp.extract_compute("stop_max", 0, 0) > 0.5
-            return stop is not None and stop.requested
-
-        def interrupted(step: int):
-            return Interrupted(f"interrupted by {stop.describe()} at step {step}",
-                               stop.signum or 2, step)
-
         try:
             s.shared_commands(lines)
             if ckpt is not None and ckpt.get("positions_file"):
                 with np.load(run_dir / ckpt["positions_file"]) as z:
                     s.set_positions(z["x"])
             terr = table.measured_error(run_dir) if rank0 else {}
-            e0 = ckpt["e0"] if ckpt else None
-            guarded = False
-            for frame in range(first, frames):
-                if e0 is not None and not guarded and math.isfinite(threshold):
-                    s.commands(fill_template("guard", {
-                        "e_self": e_self, "e0": e0, "threshold": threshold,
-                        "check_every": max(1, min(int(dump_every), 10))}))
-                    guarded = True
-                tic = time.perf_counter()
-                try:
-                    set_running(True)
-                    sync_stop()
-                    s.command("run 0" if frame == 0 else f"run {int(dump_every)}")
-                except LammpsError as exc:
-                    raise _explain(exc, dt, h, rho_max, v_max) from None
-                finally:
-                    set_running(False)
-                wall_md += time.perf_counter() - tic
-                step = int(s.lmp.get_thermo("step"))
-                if step != frame * dump_every and stop_requested():
-                    raise interrupted(step)
-                if collective and frame == first:
-                    extra["atoms_per_rank_start"] = s.atoms_per_rank()
-                if frame == 0:
-                    e0 = s.thermo("pe") + s.thermo("ke") + e_self
-                elif guarded and (step != frame * dump_every
-                                  or s.lmp.extract_variable("unstable") > 0.5):
-                    # fix halt stopped the run, or the chunk ended on the step it would have
-                    drift = s.lmp.extract_variable("e_drift")
-                    what = (f"energy error {drift:.2e} > {threshold:g}" if math.isfinite(drift)
-                            else "the energy is not finite")
-                    raise InstabilityError(instability_message(step, step * dt, what, dt, h,
-                                                               rho_max, v_max), step)
-                rec["step"].append(step)
-                rec["pe"].append(s.thermo("pe"))
-                rec["press"].append(s.thermo("press"))
-                # KE summed here in id order: LAMMPS's own reduction (in memory order) can differ
-                # in the last bit after a restart, and resumed runs must be bit-identical
-                vel = s.atoms_by_id("v")
-                rec["ke"].append(0.5 * table.m * float(np.sum(vel * vel)))
-                restart = CHECKPOINT_RESTARTS[frame % 2]
-                s.command(f"write_restart {restart}")
-                positions = None
-                if tilt:  # the positions read_restart would round-trip (set_positions)
-                    positions = restart.replace(".restart", ".x.npz")
-                    x_now = s.atoms_by_id("x")
-                    if rank0:
-                        write_npz_atomic(run_dir / positions, x=x_now)
-                if rank0:
-                    write_json_atomic(ckpt_file, {"frame": frame, "checkpoint_step": step,
-                                                  "restart_file": restart, "e0": e0,
-                                                  "positions_file": positions,
-                                                  "wall_md": wall_md, **rec})
-                if progress is not None:
-                    progress(frame + 1, frames)
-                if stop_requested():
-                    raise interrupted(step)
+            frame_actions = _FrameActions(
+                s, run_dir, rec, e0=ckpt["e0"] if ckpt else None, e_self=e_self, m=table.m,
+                threshold=threshold, dump_every=dump_every, frames=frames, tilt=tilt,
+                rank0=rank0, first=first, extra=extra, progress=progress,
+                explain=lambda exc: _explain(exc, dt, h, rho_max, v_max),
+                unstable=lambda step, what: InstabilityError(instability_message(
+                    step, step * dt, what, dt, h, rho_max, v_max), step))
+            with ChunkLoop(s, done=ckpt["checkpoint_step"] if ckpt else 0, wall=wall_md,
+                           stop=stop, collective=collective) as loop:
+                loop.run([(frame, frame * dump_every) for frame in range(first, frames)],
+                         frame_actions)
+            wall_md = loop.wall
             xf, vf = s.atoms_by_id("x"), s.atoms_by_id("v")
             if collective:
                 extra["atoms_per_rank_end"] = s.atoms_per_rank()
         finally:
-            if on_signal is not None:
-                stop.remove(on_signal)
             s.close_dumps()
             if rank0:
                 finalize_dump(run_dir, n)
