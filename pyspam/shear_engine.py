@@ -76,6 +76,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import LammpsError
+from .lammps_loop import ChunkActions, ChunkLoop
 from .lammps_session import LammpsSession, fill_template, setup_commands
 from .neighbours import wrap_positions
 from .spam import density
@@ -335,6 +336,67 @@ def _load_checkpoint(run_dir: Path) -> dict:
     return ckpt
 
 
+class _ShearActions(ChunkActions):
+    """The shear's actions on the chunk loop: after each chunk LAMMPS's own energy and P_xy (an
+    independent check), the held force (:meth:`GaussianErgostat.hold_force`) and, with ``save``, a
+    checkpoint (a restart file, the callback's state in an ``.npz``, then ``checkpoint.json``
+    naming them; two alternating sets, so a crash while writing leaves the previous one whole).
+    The guard is the callback's: it stops LAMMPS after the step an invariant failed."""
+
+    def __init__(self, s, run_dir, scene, cb, *, rate, record, save, steps, progress, ck):
+        self.s, self.run_dir, self.scene, self.cb = s, run_dir, scene, cb
+        self.rate, self.record, self.save, self.steps = rate, record, save, steps
+        self.progress = progress
+        self.ck_step, self.ck_e, self.ck_pxy = ck
+
+    def _with_samples(self, exc):
+        exc.samples = np.array(self.cb.samples).reshape(-1, len(QUANTITIES))
+        exc.sample_steps = np.array(self.cb.sample_steps, dtype=np.int64)
+        return exc
+
+    def interrupted(self, loop, step):
+        return self._with_samples(super().interrupted(loop, step))
+
+    def failure(self, loop, step, end):
+        if self.cb.failure is None:
+            return None
+        from .errors import InstabilityError
+
+        bad_step, what = self.cb.failure
+        name = "melt" if self.rate == 0.0 and not self.record else "shear"
+        exc = InstabilityError(f"{name} stopped at t = {bad_step * self.scene.dt:g} "
+                               f"(step {bad_step}): {what}", bad_step)
+        exc.reason, exc.guard = what, self.cb.guard.summary()
+        return self._with_samples(exc)
+
+    def after_chunk(self, loop, k, step):
+        s, n = self.s, self.scene.n
+        pe = s.thermo("pe")
+        t_def = float(s.lmp.extract_compute("tdeform", 0, 0))
+        kinetic = t_def * (n - 1)  # temp/deform in 2D: dof = 2N - 2
+        p = s.lmp.numpy.extract_compute("pdeform", 0, 1)
+        self.ck_step.append(step)
+        self.ck_e.append(pe + kinetic + self.scene.e_self)
+        self.ck_pxy.append(float(p[3]) * self.scene.volume / n)
+        self.cb.hold_force()
+        if self.save:
+            restart, state_file = CHECKPOINT_SETS[k % 2]
+            s.command(f"write_restart {restart}")
+            state = self.cb.state()
+            # read_restart maps a triclinic box's atoms to box units and back (the last bits of x
+            # change): keep the positions this run continues from, put back on resume
+            state["x_by_id"] = s.atoms_by_id("x")
+            arrays = {key: state.pop(key) for key in list(state)
+                      if isinstance(state[key], np.ndarray)}
+            write_npz_atomic(self.run_dir / state_file, **arrays)
+            write_json_atomic(self.run_dir / CHECKPOINT_FILE, {
+                "step": step, "restart_file": restart, "state_file": state_file,
+                "callback": state, "wall_md": loop.wall, "ck_step": self.ck_step,
+                "ck_e": self.ck_e, "ck_pxy": self.ck_pxy})
+        if self.progress is not None:
+            self.progress(step, self.steps)
+
+
 def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, pair,
                 record: bool = True, checkpoints: int = 20, dump_every: int = 0,
                 progress=None, lammps_remap: bool = False, stop=None, save: bool = False,
@@ -354,7 +416,6 @@ def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, p
     ``lammps_remap=True`` leaves the velocity remap to LAMMPS's ``remap v`` (which misses atoms
     wrapped at box flips): only for the study that shows the consequence.
     """
-    from .errors import InstabilityError, Interrupted
     from .lammps_session import DUMP_PART, finalize_dump, reopen_dump
 
     run_dir = Path(run_dir).resolve()
@@ -397,78 +458,18 @@ def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, p
             s.set_positions(ckpt["callback"]["x_by_id"])
         s.lmp.set_fix_external_callback(FIX_ERGOSTAT, cb, None)
 
-        def checkpoint():
-            step = int(s.lmp.get_thermo("step"))
-            pe = s.thermo("pe")
-            t_def = float(s.lmp.extract_compute("tdeform", 0, 0))
-            k = t_def * (n - 1)  # temp/deform in 2D: dof = 2N - 2
-            p = s.lmp.numpy.extract_compute("pdeform", 0, 1)
-            ck_step.append(step)
-            ck_e.append(pe + k + scene.e_self)
-            ck_pxy.append(float(p[3]) * scene.volume / n)
-
-        def save_checkpoint(k: int):
-            restart, state_file = CHECKPOINT_SETS[k % 2]
-            s.command(f"write_restart {restart}")
-            state = cb.state()
-            # read_restart maps a triclinic box's atoms to box units and back (the last bits of x
-            # change): keep the positions this run continues from, put back on resume
-            state["x_by_id"] = s.atoms_by_id("x")
-            arrays = {key: state.pop(key) for key in list(state) if isinstance(state[key],
-                                                                               np.ndarray)}
-            write_npz_atomic(run_dir / state_file, **arrays)
-            write_json_atomic(run_dir / CHECKPOINT_FILE, {
-                "step": done, "restart_file": restart, "state_file": state_file,
-                "callback": state, "wall_md": wall_md, "ck_step": ck_step, "ck_e": ck_e,
-                "ck_pxy": ck_pxy})
-
-        if stop is not None:
-            stop.on_signal(s.lmp.force_timeout)
+        actions = _ShearActions(s, run_dir, scene, cb, rate=rate, record=record, save=save,
+                                steps=steps, progress=progress, ck=(ck_step, ck_e, ck_pxy))
         # steps between box flips, Lx / (rate Ly dt) (inf without shear, or if it underflows)
         per_step = rate * scene.dt
         flip_every = 1.0 / per_step if per_step > 0.0 else math.inf
-
-        def interrupted(step: int) -> Interrupted:
-            exc = Interrupted(f"interrupted by {stop.describe()} at step {step}",
-                              stop.signum or 2, step)
-            exc.samples = np.array(cb.samples).reshape(-1, len(QUANTITIES))
-            exc.sample_steps = np.array(cb.sample_steps, dtype=np.int64)
-            return exc
-
-        def guard_failed() -> InstabilityError:
-            bad_step, what = cb.failure
-            exc = InstabilityError(f"{'melt' if rate == 0.0 and not record else 'shear'} stopped "
-                                   f"at t = {bad_step * scene.dt:g} (step {bad_step}): {what}",
-                                   bad_step)
-            exc.samples = np.array(cb.samples).reshape(-1, len(QUANTITIES))
-            exc.sample_steps = np.array(cb.sample_steps, dtype=np.int64)
-            exc.reason, exc.guard = what, cb.guard.summary()
-            return exc
-
+        chunks = [(k, int(end)) for k, end in enumerate(chunk_ends(steps, checkpoints, flip_every))
+                  if end > done]
         try:
-            for k, end in enumerate(chunk_ends(steps, checkpoints, flip_every)):
-                if end <= done:
-                    continue
-                if stop is not None and stop.requested:  # (a signal before LAMMPS was told)
-                    raise interrupted(done)
-                tic = time.perf_counter()
-                s.command(f"run {int(end - done)}")
-                wall_md += time.perf_counter() - tic
-                step = int(s.lmp.get_thermo("step"))
-                if cb.failure is not None:  # an invariant failed: the callback stopped LAMMPS
-                    raise guard_failed()
-                if step != end:  # the soft timeout of a signal stopped the run
-                    raise interrupted(step)
-                done = step
-                checkpoint()
-                cb.hold_force()
-                if save:
-                    save_checkpoint(k)
-                if progress is not None:
-                    progress(done, steps)
+            with ChunkLoop(s, done=done, wall=wall_md, stop=stop) as loop:
+                loop.run(chunks, actions)
+            wall_md = loop.wall
         finally:
-            if stop is not None:
-                stop.remove(s.lmp.force_timeout)
             if dump_every:
                 s.close_dumps()
                 finalize_dump(run_dir, n)
