@@ -83,6 +83,8 @@ __all__ = [
     "Energies",
     "spam_energy",
     "RunRecord",
+    "Periodic",
+    "drive",
     "run",
     "sample_trajectory",
 ]
@@ -218,6 +220,38 @@ def rk4_step(state: State, dt: float, accel_fn: AccelFn) -> State:
 
 
 INTEGRATORS = {"verlet": verlet_step, "rk4": rk4_step}
+
+
+class Periodic:
+    """A trigger that fires on the steps that are multiples of ``period`` (as HOOMD-blue's
+    ``trigger.Periodic``)."""
+
+    def __init__(self, period: int):
+        self.period = _check_int("period", period, 1)
+
+    def __call__(self, step: int) -> bool:
+        return step % self.period == 0
+
+
+def drive(state, advance, steps: int, actions=()):
+    """The numpy engine's one run loop: ``state = advance(state)`` until ``state.step`` reaches
+    ``steps``, and after each step every ``(trigger, action)`` of ``actions`` whose
+    ``trigger(step)`` is true, in the order given: ``action(state)``, which may return a
+    replacement state (a velocity reversal) or None.
+
+    ``state`` is anything with an integer ``step``: the frozen :class:`State` of the free expansion,
+    the sheared state of :func:`pyspam.numpy_shear.run_shear`. Dumps, energy guards, checkpoints,
+    progress and stopping on a signal are all actions (:func:`run`); an action stops the run by
+    raising.
+    """
+    while state.step < steps:
+        state = advance(state)
+        for trigger, action in actions:
+            if trigger(state.step):
+                new = action(state)
+                if new is not None:
+                    state = new
+    return state
 
 
 @dataclass(frozen=True, eq=False)
@@ -386,21 +420,23 @@ def run(
     check_every = max(1, min(dump_every, 10))
     if v_max is None:
         v_max = max(float(np.max(np.hypot(v0[:, 0], v0[:, 1]))), math.sqrt(2.0))
-    while state.step < steps:
-        state = step_fn(state, dt, force)
-        if state.step % dump_every == 0:
-            frame(state)
-        if energy_threshold is not None and state.step % check_every == 0:
-            e = force.energy(state.x, state.v).total if np.all(np.isfinite(state.x)) else math.nan
-            drift = abs(e / e0 - 1.0)
-            if not drift <= energy_threshold:  # also catches NaN
-                from .errors import InstabilityError
-                from .stability import instability_message
 
-                what = (f"energy error {drift:.2e} > {energy_threshold:g}" if math.isfinite(drift)
-                        else "the energy is not finite")
-                raise InstabilityError(instability_message(
-                    state.step, state.t, what, dt, kernel.h, rho_max, v_max), state.step)
+    def guard(state: State) -> None:
+        e = force.energy(state.x, state.v).total if np.all(np.isfinite(state.x)) else math.nan
+        drift = abs(e / e0 - 1.0)
+        if not drift <= energy_threshold:  # also catches NaN
+            from .errors import InstabilityError
+            from .stability import instability_message
+
+            what = (f"energy error {drift:.2e} > {energy_threshold:g}" if math.isfinite(drift)
+                    else "the energy is not finite")
+            raise InstabilityError(instability_message(
+                state.step, state.t, what, dt, kernel.h, rho_max, v_max), state.step)
+
+    actions = [(Periodic(dump_every), frame)]
+    if energy_threshold is not None:
+        actions.append((Periodic(check_every), guard))
+    state = drive(state, lambda st: step_fn(st, dt, force), steps, actions)
     wall = time.perf_counter() - t0
     record = RunRecord(
         steps=steps,
@@ -431,16 +467,19 @@ def sample_trajectory(x, v, box, kernel, eos=None, *, dt, every, samples, revers
     state = init_state(np.asarray(x, float), np.asarray(v, float), force)
     step = INTEGRATORS[integrator]
     X, V = [state.x], [state.v]
-    wall = 0.0
-    for k in range(1, samples):
-        if reverse_at is not None and k == reverse_at + 1:
-            state = State(x=state.x, v=-state.v, t=state.t, a=state.a, step=state.step)
-        tic = time.perf_counter()
-        for _ in range(every):
-            state = step(state, dt, force)
-        wall += time.perf_counter() - tic
-        X.append(state.x)
-        V.append(state.v)
+
+    def sample(st: State):
+        X.append(st.x)
+        V.append(st.v)
+        if reverse_at is not None and len(X) == reverse_at + 1:
+            return State(x=st.x, v=-st.v, t=st.t, a=st.a, step=st.step)
+        return None
+
+    if reverse_at is not None and reverse_at == 0:
+        state = State(x=state.x, v=-state.v, t=state.t, a=state.a, step=state.step)
+    tic = time.perf_counter()
+    drive(state, lambda st: step(st, dt, force), every * (samples - 1), [(Periodic(every), sample)])
+    wall = time.perf_counter() - tic
     if timing is not None:
         timing["run"] = wall
     return np.array(X), np.array(V)

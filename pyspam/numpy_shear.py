@@ -83,6 +83,7 @@ import numpy as np
 from .errors import InstabilityError, ParameterError
 from .kernels import Lucy
 from .neighbours import sheared_pairs
+from .numpy_engine import drive
 from .spam import spam_forces_virial
 from .space import Box, reduce_tilt, shear_stretch
 
@@ -400,6 +401,22 @@ class ShearGuard:
                 "guard_start_correction": self.start_correction}
 
 
+@dataclass(eq=False)
+class _Sheared:
+    """The state :func:`run_shear` advances (mutable: one object for the whole run): positions,
+    lab velocities, the next first half kick's external force, the forces, the Verlet list and
+    the positions and tilt it was built at."""
+
+    x: np.ndarray
+    v: np.ndarray
+    f_ext: np.ndarray
+    sf: "ShearForces"
+    pairs: object
+    x_ref: np.ndarray
+    tilt_ref: float
+    step: int = 0
+
+
 @dataclass(frozen=True, eq=False)
 class ShearRecord:
     """Per-step record of :func:`run_shear` (index 0 is the initial state).
@@ -506,27 +523,37 @@ def run_shear(x0, v0, box, kernel: Lucy, eos, *, rate: float, dt: float, steps: 
     record(0, c, sf, zeta0, zeta0)
     guard = ShearGuard(e_target, dt, m)
     check_every = max(1, int(round(1.0 / dt)))
-    for n in range(steps):
-        v_half = v + (0.5 * dt / m) * (sf.f + f_ext)
-        x = x + dt * v_half
+    st = _Sheared(x=x, v=v, f_ext=f_ext, sf=sf, pairs=pairs, x_ref=x_ref, tilt_ref=tilt_ref)
+
+    def advance(st: _Sheared) -> _Sheared:
+        n = st.step
+        v_half = st.v + (0.5 * dt / m) * (st.sf.f + st.f_ext)
+        x = st.x + dt * v_half
         tilt_now = rate * ly * (n + ahead) * dt  # the box after the end of step n
-        disp = np.sqrt(np.max(np.sum((x - x_ref) ** 2, axis=1)))
-        if 2.0 * disp + abs(tilt_now - tilt_ref) > skin:
+        disp = np.sqrt(np.max(np.sum((x - st.x_ref) ** 2, axis=1)))
+        if 2.0 * disp + abs(tilt_now - st.tilt_ref) > skin:
             x, v_half = wrap_lees_edwards(x, v_half, box, tilt_now, rate)
-            pairs, x_ref, tilt_ref = build(x, tilt_now)
-        sf = shear_forces(x, box, tilt_now, kernel, eos, m, pairs)
+            st.pairs, st.x_ref, st.tilt_ref = build(x, tilt_now)
+        sf = shear_forces(x, box, tilt_now, kernel, eos, m, st.pairs)
         k_target = e_target - sf.internal if ensemble == "isoenergetic" else k0
         c, zeta, _ = constrain_full_step(v_half, sf.f, x, rate, dt, m, k_target, coupling)
         v = c.copy()
         v[:, 0] += rate * x[:, 1]
-        f_ext, zeta_gauss = half_kick_force(c, sf.f, sf.virial[1], rate, m, ensemble, coupling)
+        st.f_ext, zeta_gauss = half_kick_force(c, sf.f, sf.virial[1], rate, m, ensemble, coupling)
+        st.x, st.v, st.sf, st.step = x, v, sf, n + 1
         record(n + 1, c, sf, zeta, zeta_gauss)
         guard.step(rec["kinetic"][n + 1], zeta, zeta_gauss, m * c.sum(axis=0))
-        if (n + 1) % check_every == 0 or n + 1 == steps:
-            failure = guard.check()
-            if failure is not None:
-                raise InstabilityError(f"shear stopped at t = {(n + 1) * dt:g} (step {n + 1}): "
-                                       f"{failure}", n + 1)
+        return st
+
+    def check(st: _Sheared) -> None:
+        failure = guard.check()
+        if failure is not None:
+            raise InstabilityError(f"shear stopped at t = {st.step * dt:g} (step {st.step}): "
+                                   f"{failure}", st.step)
+
+    st = drive(st, advance, steps,
+               [(lambda k: k % check_every == 0 or k == steps, check)])
+    x, v = st.x, st.v
     tilt_end = rate * ly * steps * dt  # the tilt at the final time
     xw, vw = wrap_lees_edwards(x, v, box, tilt_end, rate)
     return ShearRecord(time=dt * np.arange(n1), pk=pk, pphi=pphi, internal=rec["internal"],
