@@ -16,7 +16,7 @@ FLOAT_FORMAT = "%.17g"
 Z_BOUNDS = (-0.5, 0.5)
 
 
-def write_frame(fh, step: int, box_lo, box_hi, x, v, ids=None) -> None:
+def write_frame(fh, step: int, box_lo, box_hi, x, v, ids=None, tilt: float = 0.0) -> None:
     """Append one frame to an open text file ``fh``.
 
     Parameters
@@ -31,6 +31,9 @@ def write_frame(fh, step: int, box_lo, box_hi, x, v, ids=None) -> None:
         Positions (lattice spacings) and velocities (lattice spacing per time unit).
     ids : ndarray of int, shape (N,), optional
         Atom ids; default ``1..N`` in row order. Rows are written sorted by id.
+    tilt : float, optional
+        xy tilt of a triclinic cell (``box_hi - box_lo`` then its base and height): written as
+        LAMMPS writes it, ``ITEM: BOX BOUNDS xy xz yz`` with the bounding box and the tilts.
     """
     x = np.asarray(x, dtype=np.float64)
     v = np.asarray(v, dtype=np.float64)
@@ -40,10 +43,19 @@ def write_frame(fh, step: int, box_lo, box_hi, x, v, ids=None) -> None:
     ids = np.arange(1, n + 1) if ids is None else np.asarray(ids)
     order = np.argsort(ids, kind="stable")
     fh.write(f"ITEM: TIMESTEP\n{int(step)}\nITEM: NUMBER OF ATOMS\n{n}\n")
-    fh.write("ITEM: BOX BOUNDS pp pp pp\n")
-    for lo, hi in zip(box_lo, box_hi):
-        fh.write(f"{float(lo):.17g} {float(hi):.17g}\n")
-    fh.write(f"{Z_BOUNDS[0]:.17g} {Z_BOUNDS[1]:.17g}\n")
+    tilt = float(tilt)
+    if tilt == 0.0:
+        fh.write("ITEM: BOX BOUNDS pp pp pp\n")
+        for lo, hi in zip(box_lo, box_hi):
+            fh.write(f"{float(lo):.17g} {float(hi):.17g}\n")
+        fh.write(f"{Z_BOUNDS[0]:.17g} {Z_BOUNDS[1]:.17g}\n")
+    else:  # LAMMPS's triclinic header: x bounds of the whole cell, then xy, xz = yz = 0
+        (xlo, ylo), (xhi, yhi) = box_lo, box_hi
+        fh.write("ITEM: BOX BOUNDS xy xz yz pp pp pp\n")
+        fh.write(f"{float(xlo) + min(0.0, tilt):.17g} {float(xhi) + max(0.0, tilt):.17g} "
+                 f"{tilt:.17g}\n")
+        fh.write(f"{float(ylo):.17g} {float(yhi):.17g} 0\n")
+        fh.write(f"{Z_BOUNDS[0]:.17g} {Z_BOUNDS[1]:.17g} 0\n")
     fh.write("ITEM: ATOMS " + " ".join(COLUMNS) + "\n")
     table = np.zeros((n, 7))
     table[:, 0] = ids[order]

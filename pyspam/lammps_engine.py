@@ -301,15 +301,16 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
                     wall_setup=wall_setup, lammps_version=version, extra=extra)
 
 
-def lammps_forces(run_dir, x, box_lo, box_hi, pair: TableSpec | LeptonSpec):
+def lammps_forces(run_dir, x, box_lo, box_hi, pair: TableSpec | LeptonSpec, tilt: float = 0.0):
     """LAMMPS's forces (N, 2), potential energy and virial pressure on one configuration.
 
-    Positions ``x`` (N, 2) inside ``[box_lo, box_hi)``; forces are returned in row (id) order.
+    Positions ``x`` (N, 2) inside ``[box_lo, box_hi)`` (a triclinic cell with xy ``tilt``: inside
+    the cell of base and height ``box_hi - box_lo``); forces are returned in row (id) order.
     """
     x = np.asarray(x, dtype=np.float64)
     run_dir = Path(run_dir).resolve()
     with LammpsSession(run_dir) as s:
-        s.commands(setup_commands(run_dir, x, np.zeros_like(x), box_lo, box_hi, pair))
+        s.commands(setup_commands(run_dir, x, np.zeros_like(x), box_lo, box_hi, pair, tilt))
         s.commands(["thermo_style custom step pe press", "thermo_modify norm no", "run 0"])
         return s.atoms_by_id("f"), s.thermo("pe"), s.thermo("press")
 

@@ -31,6 +31,11 @@ def as_positions(x, name: str = "x") -> np.ndarray:
     return arr
 
 
+def is_tilted(box) -> bool:
+    """Whether ``box`` is a :class:`pyspam.space.Box` with a nonzero tilt."""
+    return isinstance(box, Box) and box.tilt != 0.0
+
+
 def as_box(box) -> np.ndarray:
     arr = np.asarray(box, dtype=np.float64)
     if arr.shape != (2,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
@@ -322,8 +327,9 @@ def build_neighbour_list(x, box, cutoff, skin=1.0) -> NeighbourList:
     ----------
     x : array_like, shape (N, 2)
         Positions, lattice spacings (stored as given, as ``x_ref``).
-    box : array_like, shape (2,)
-        Periodic box side lengths, lattice spacings; each > ``2 * cutoff``.
+    box : array_like, shape (2,), or Box
+        Periodic box side lengths, lattice spacings; each > ``2 * cutoff``; or a tilted
+        :class:`pyspam.space.Box` (pairs by :func:`sheared_pairs`, kept as the list's ``box``).
     cutoff : float
         Interaction range, lattice spacings (> 0), normally ``kernel.radius``.
     skin : float, optional
@@ -334,6 +340,10 @@ def build_neighbour_list(x, box, cutoff, skin=1.0) -> NeighbourList:
     NeighbourList
     """
     x = as_positions(x)
+    if is_tilted(box):  # a fixed triclinic cell (the hexagonal one): its own images
+        i, j = sheared_pairs(x, box.sides, box.tilt, float(cutoff) + float(skin))
+        return NeighbourList(i=i, j=j, x_ref=x.copy(), box=box, cutoff=float(cutoff),
+                             skin=float(skin))
     box = as_box(box)
     i, j = neighbour_pairs(x, box, cutoff, skin)
     return NeighbourList(i=i, j=j, x_ref=x.copy(), box=box.copy(), cutoff=float(cutoff), skin=float(skin))

@@ -61,6 +61,7 @@ from .kernels import check_positive
 from .neighbours import (NeighbourList, as_box, as_positions, build_neighbour_list, minimum_image,
                          needs_rebuild, neighbour_pairs, pair_vectors, update_neighbour_list,
                          wrap_positions)
+from .space import Box
 from .spam import Energies, SpamForce, density, spam_accelerations, spam_energy
 
 __all__ = [
@@ -323,8 +324,9 @@ def run(
     ----------
     x0, v0 : array_like, shape (N, 2)
         Initial positions (lattice spacings) and velocities (lattice spacings per time unit).
-    box : array_like, shape (2,)
-        Periodic box side lengths, lower corner at the origin; each > ``2 * kernel.radius``.
+    box : array_like, shape (2,), or Box
+        Periodic box side lengths, lower corner at the origin; each > ``2 * kernel.radius``; or a
+        :class:`pyspam.space.Box` with a fixed tilt (the hexagonal cell; see :class:`SpamForce`).
     kernel : Lucy
         Weight function.
     eos : pyspam.eos.EquationOfState
@@ -376,14 +378,14 @@ def run(
     if not isinstance(integrator, str) or integrator not in INTEGRATORS:
         raise ParameterError("integrator", "one of " + ", ".join(repr(k) for k in sorted(INTEGRATORS)), integrator)
     step_fn = INTEGRATORS[integrator]
-    box = as_box(box)
+    cell = box if isinstance(box, Box) else Box(as_box(box))  # the dump's wrap and bounds
     force = SpamForce(box, kernel, eos, m=m, skin=skin)
     x0 = as_positions(x0, "x0")
     v0 = as_positions(v0, "v0")
     if v0.shape != x0.shape:
         raise ParameterError("v0", f"an array of the shape of x0 {x0.shape}", v0.shape)
     lo = (0.0, 0.0)
-    hi = (float(box[0]), float(box[1]))
+    hi = (float(cell.sides[0]), float(cell.sides[1]))
     frames, times, internal, kinetic = [], [], [], []
     if start is not None:
         frames, times = list(start["frames"]), list(start["times"])
@@ -396,7 +398,7 @@ def run(
         internal.append(e.internal)
         kinetic.append(e.kinetic)
         if dump is not None:
-            write_frame(dump, state.step, lo, hi, wrap_positions(state.x, box), state.v)
+            write_frame(dump, state.step, lo, hi, cell.wrap(state.x), state.v, tilt=cell.tilt)
         if progress is not None:
             progress(state.step, steps)
         if on_frame is not None:

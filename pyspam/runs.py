@@ -227,11 +227,12 @@ def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progr
     def checkpoint(st, records):
         write_npz_atomic(ckpt_path, x=st.x, v=st.v, t=st.t, step=st.step, **records)
 
+    cell = Box(state.box, state.tilt)
     t0 = time.perf_counter()
     try:
         with open(run_dir / DUMP_PART, "a" if resume else "w") as dump:
             final, rec = numpy_engine.run(
-                state.x - state.box_lo, state.v, state.box, scene.kernel,
+                state.x - state.box_lo, state.v, cell, scene.kernel,
                 scene.eos, scene.dt, scene.steps, scene.dump_every,
                 integrator=integrator, m=scene.m, dump=dump, skin=NEIGHBOUR_SKIN,
                 energy_threshold=ENERGY_THRESHOLD, start=start, on_frame=checkpoint, stop=stop,
@@ -243,7 +244,7 @@ def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progr
     info = {"engine": "numpy", "integrator": integrator, "pair_style": "spam-form (exact Lucy)",
             "method": f"numpy-{integrator}", "table_force_error": 0.0, "table_energy_error": 0.0,
             "neighbour_builds": rec.neighbour_builds, "force_evaluations": rec.force_evaluations}
-    x_final = np.mod(final.x, state.box) + state.box_lo
+    x_final = cell.wrap(final.x) + state.box_lo
     return EngineRun(np.asarray(rec.dump_steps), rec.total, x_final, final.v, rec.wall_time,
                      wall - rec.wall_time, info)
 
@@ -263,12 +264,13 @@ def reversal_error(scene: FreeExpansion, state, engine: str, integrator: str, pa
                                  skin=NEIGHBOUR_SKIN)
         d = X[2] - state.x
     else:
-        X, _ = numpy_engine.sample_trajectory(state.x - state.box_lo, state.v, state.box,
+        X, _ = numpy_engine.sample_trajectory(state.x - state.box_lo, state.v,
+                                              Box(state.box, state.tilt),
                                               scene.kernel, dt=scene.dt, every=steps, samples=3,
                                               reverse_at=1, integrator=integrator, m=scene.m,
                                               skin=NEIGHBOUR_SKIN)
         d = X[2] - (state.x - state.box_lo)
-    d = Box(state.box).minimum_image(d)
+    d = Box(state.box, state.tilt).minimum_image(d)
     return float(np.max(np.hypot(d[:, 0], d[:, 1])))
 
 
@@ -324,9 +326,6 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     nprocs, threads, balance = check_parallel(engine, nprocs, threads, balance, oversubscribe)
     parallel = {"nprocs": nprocs, "threads": threads, "balance": balance,
                 "oversubscribe": bool(oversubscribe)}
-    if engine != "lammps" and scene.cell != "square":
-        raise ParameterError("cell", "square with --engine numpy (its neighbour search and dump "
-                             "are orthorhombic; the hexagonal cell runs in LAMMPS)", scene.cell)
     reversal = check_int("reversal", reversal, 0)
     t0 = time.perf_counter()
     if not resume:

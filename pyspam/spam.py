@@ -20,7 +20,8 @@ import numpy as np
 from .errors import ParameterError
 from .kernels import Lucy, check_positive
 from .neighbours import (NeighbourList, as_box, as_pairs, as_positions, build_neighbour_list,
-                         check_box_vs_cutoff, check_sheared_box, check_skin, needs_rebuild,
+                         check_box_vs_cutoff, check_sheared_box, check_skin, is_tilted,
+                         needs_rebuild,
                          neighbour_pairs, pair_components, sheared_pairs)
 from .space import Box
 
@@ -58,7 +59,7 @@ def _setup(x, box, kernel, m, pairs):
     m = check_positive("m", m)
     radius = check_positive("kernel.radius", kernel.radius)
     n = x.shape[0]
-    if isinstance(box, Box) and box.tilt != 0.0:
+    if is_tilted(box):
         if box.dim != 2:
             raise ParameterError("box", "a 2D box", box.lengths)
         check_sheared_box(box.sides, radius)
@@ -213,8 +214,10 @@ class SpamForce:
 
     Parameters
     ----------
-    box : array_like, shape (2,)
-        Periodic box side lengths, lattice spacings; each > ``2 * kernel.radius``.
+    box : array_like, shape (2,), or Box
+        Periodic box side lengths, lattice spacings; each > ``2 * kernel.radius``; or a
+        :class:`pyspam.space.Box` with a fixed tilt (the hexagonal cell), each side wider than
+        twice ``kernel.radius + skin`` stretched by the tilt (:func:`check_sheared_box`).
     kernel : Lucy
         Weight function.
     eos : pyspam.eos.EquationOfState
@@ -235,13 +238,17 @@ class SpamForce:
     """
 
     def __init__(self, box, kernel, eos, m=1.0, skin=1.0):
-        self.box = as_box(box)
         self.kernel = kernel
         self.eos = eos
         self.m = check_positive("m", m)
         self.skin = check_skin(skin)
         self.cutoff = check_positive("kernel.radius", kernel.radius)
-        check_box_vs_cutoff(self.box, self.cutoff)
+        if is_tilted(box):  # the hexagonal cell: sheared images, a tilt fixed in time
+            check_sheared_box(box.sides, self.cutoff + self.skin)
+            self.box = box
+        else:
+            self.box = as_box(box.sides if isinstance(box, Box) else box)
+            check_box_vs_cutoff(self.box, self.cutoff)
         self.nbrs: NeighbourList | None = None
         self.n_builds = 0
         self.n_calls = 0

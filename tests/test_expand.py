@@ -128,7 +128,6 @@ def test_existing_output_is_never_overwritten(tmp_path):
     (["--energy", "-1"], "--energy must be a finite number > 0"),
     (["--reversal", "-3"], "--reversal must be an integer >= 0"),
     (["--cell", "round"], "--cell must be one of square, hex"),
-    (["--cell", "hex", "--engine", "numpy"], "--cell must be square with --engine numpy"),
     (["--energy", "0.2"], "--energy must be above the lattice's internal energy"),
 ])
 def test_bad_expand_input(tmp_path, capsys, args, needle):
@@ -154,3 +153,25 @@ def test_bad_analyze_input(tmp_path, capsys):
         assert code == 2, err
         assert needle in err and len(err.strip().splitlines()) == 1
         assert not (tmp_path / "r.h5").exists()
+
+
+def test_numpy_engine_runs_the_hexagonal_cell_as_lammps_does(tmp_path, capsys):
+    """--cell hex in both engines: the numpy engine's tilted cell (its own Verlet list and a
+    triclinic dump that MDAnalysis reads) gives LAMMPS's series to within the table's error and
+    the chaos of a short run, and conserves energy as well."""
+    common = ["expand", "--cell", "hex", "--side", 14, "--t-end", 4, "--frames", 5, "--quiet"]
+    series = {}
+    for engine in ("lammps", "numpy"):
+        out = tmp_path / engine
+        code, _, err = run_main([*common, "--engine", engine, "--out", out], capsys)
+        assert code == 0, err
+        attrs, series[engine] = read_results(out / "results.h5")
+        assert attrs["cell"] == "hex" and attrs["box_tilt"] > 0
+        assert np.max(np.abs(series[engine]["energy_error"])) < 1e-5
+    lmp, npy = series["lammps"], series["numpy"]
+    assert len(lmp["S_lag"]) == len(npy["S_lag"]) == 5
+    assert np.ptp(lmp["S_lag"]) > 0.1  # the gas expands: the comparison is not of constants
+    for key in ("S_lab", "S_lag", "S_grid"):  # per particle
+        np.testing.assert_allclose(npy[key], lmp[key], atol=1e-4, err_msg=key)
+    # extensive (N = 196, about 28): the table's energy error and the float32 dump, 1e-4 of it
+    np.testing.assert_allclose(npy["E_internal"], lmp["E_internal"], rtol=1e-4)

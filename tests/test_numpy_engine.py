@@ -561,3 +561,34 @@ def test_energy_guard_stops_an_unstable_numpy_run():
         run(st.x - st.box_lo, st.v, st.box, scene.kernel, IsomorphicIdealGas(), 3.2, 20, 4,
             energy_threshold=1e-2)
     assert err.value.step == 4 and "try --dt 0.2" in str(err.value)
+
+
+def test_hexagonal_cell_forces_equal_lammps_triclinic_box(tmp_path):
+    """The numpy engine's tilted cell (sheared images, Verlet list with skin) against LAMMPS's
+    triclinic box on a disordered hexagonal-cell state: the same forces to LAMMPS's Lepton
+    round-off (an independent evaluation of the exact Lucy pair force), and a cached list that
+    gives the fresh list's forces bit for bit after the particles move."""
+    from pyspam.lammps_engine import lammps_forces
+    from pyspam.scenes import FreeExpansion
+    from pyspam.space import Box
+    from pyspam.table import LeptonSpec
+
+    scene = FreeExpansion(side=12, cell="hex")
+    st = scene.initial_state()
+    rng = np.random.default_rng(11)
+    cell = Box(st.box, st.tilt)
+    x = cell.wrap(st.x - st.box_lo + rng.uniform(-0.4, 0.4, st.x.shape))
+    k = scene.kernel
+    force = SpamForce(cell, k, IsomorphicIdealGas(), skin=1.0)
+    a = force(x)
+    f, _, _ = lammps_forces(tmp_path, x + st.box_lo, st.box_lo, st.box_hi, LeptonSpec(k),
+                            tilt=st.tilt)
+    scale = np.max(np.abs(f))
+    assert scale > 1e-3  # a disordered state: real forces
+    assert np.max(np.abs(a - f)) < 1e-10 * scale
+    moved = x + rng.uniform(-0.2, 0.2, x.shape)  # within half the skin: the cached list serves
+    builds = force.n_builds
+    a_cached = force(moved)
+    assert force.n_builds == builds
+    fresh = SpamForce(cell, k, IsomorphicIdealGas(), skin=1.0)
+    np.testing.assert_array_equal(a_cached, fresh(moved))
