@@ -40,7 +40,7 @@ from pyspam.shear import QUANTITIES, SERIES_UNITS, TABLE_I, Shear, table_i_row
 from pyspam.shear_engine import _lammps_run, fluid_start, measure_sllod_coupling
 from pyspam.shear_pipeline import shear
 from pyspam.shear_stats import compare_table_i, summarize
-from pyspam.table import TableSpec
+from pyspam.pair_spec import TableSpec
 
 HERE = Path(__file__).resolve().parent
 TABLE_TIMES = {0.1: 400.0, 0.05: 800.0, 0.02: 1600.0, 0.01: 3000.0}

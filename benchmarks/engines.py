@@ -24,7 +24,7 @@ from pyspam import numpy_engine as ne
 from pyspam.eos import IsomorphicIdealGas
 from pyspam.lammps_engine import LOG_FILE, LammpsSession, lammps_version, setup_commands
 from pyspam.scenes import FreeExpansion
-from pyspam.table import TableSpec
+from pyspam.pair_spec import TableSpec
 
 
 def bench_lammps(st, kernel, steps, workdir):

@@ -74,13 +74,13 @@ def child_md(side: int, nprocs: int, threads: int, balance: str, chunk: int, fra
     from pyspam.lammps_engine import LOG_FILE, run_free_expansion
     from pyspam.mpi_worker import run_mpi
     from pyspam.scenes import FreeExpansion
-    from pyspam.table import TableSpec
+    from pyspam.pair_spec import TableSpec
 
     scene = FreeExpansion(side=side)
     state = scene.initial_state()
     load = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
-        kwargs = dict(table=TableSpec(scene.kernel), dt=scene.dt, dump_every=chunk,
+        kwargs = dict(pair=TableSpec(scene.kernel), dt=scene.dt, dump_every=chunk,
                       frames=frames, skin=1.0, tilt=float(getattr(state, "tilt", 0.0)),
                       threads=threads, balance=balance)
         t = time.perf_counter()

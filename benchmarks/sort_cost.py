@@ -16,7 +16,7 @@ from pathlib import Path
 
 from pyspam.kernels import Lucy
 from pyspam.lammps_engine import fill_template, load_lammps
-from pyspam.table import TableSpec
+from pyspam.pair_spec import TableSpec
 
 run = Path(sys.argv[1])
 ck = json.loads((run / "checkpoint.json").read_text())

@@ -20,7 +20,7 @@ import numpy as np
 
 from pyspam.kernels import Lucy
 from pyspam.lammps_engine import LammpsSession, lammps_version, setup_commands
-from pyspam.table import LeptonSpec, TableSpec
+from pyspam.pair_spec import LeptonSpec, TableSpec
 
 
 def measure(pair, steps: int, workdir: Path):

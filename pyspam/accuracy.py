@@ -233,7 +233,7 @@ class MethodSpec:
 
 def method_spec(name: str, kernel: Lucy) -> MethodSpec:
     """The :class:`MethodSpec` of a method name, for ``kernel``; ParameterError if unknown."""
-    from .table import LeptonSpec, TableSpec
+    from .pair_spec import LeptonSpec, TableSpec
 
     if name == "lammps-verlet-lepton":
         return MethodSpec(name, "lammps", "verlet", LeptonSpec(kernel))

@@ -26,7 +26,7 @@ from .kernels import Lucy
 from .lammps_engine import run_free_expansion, sample_trajectory
 from .scenes import FreeExpansion
 from .stability import stable_dt
-from .table import LeptonSpec, TableSpec
+from .pair_spec import LeptonSpec, TableSpec
 from .space import Box
 from .scenes import square_lattice
 
@@ -56,7 +56,7 @@ def _scene_run(workdir: Path, scene: FreeExpansion, pair=None):
     st = scene.initial_state()
     pair = pair or TableSpec(scene.kernel)
     try:
-        md = run_free_expansion(workdir, st.x, st.v, st.box_lo, st.box_hi, table=pair, dt=scene.dt,
+        md = run_free_expansion(workdir, st.x, st.v, st.box_lo, st.box_hi, pair=pair, dt=scene.dt,
                                 dump_every=scene.dump_every, frames=scene.frames)
     except InstabilityError as exc:
         return f"stopped: {exc}", float(exc.step), exc

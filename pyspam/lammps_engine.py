@@ -42,10 +42,10 @@ from .lammps_session import (BALANCE, BALANCE_EVERY, BALANCE_THRESHOLD, DATA_FIL
                              lammps_version, load_lammps, mpi_world, omp_commands, reopen_dump,
                              setup_commands, write_data_file)
 from .results import write_json_atomic, write_npz_atomic
-from .table import LeptonSpec, TableSpec
+from .pair_spec import LeptonSpec, TableSpec
 
 #: the runs here, and the session layer's names that callers have always imported from here
-__all__ = ["MDResult", "run_free_expansion", "lammps_forces", "sample_trajectory",
+__all__ = ["LammpsRecord", "run_free_expansion", "lammps_forces", "sample_trajectory",
            "CHECKPOINT_FILE", "CHECKPOINT_RESTARTS", "BALANCE", "BALANCE_EVERY",
            "BALANCE_THRESHOLD", "DATA_FILE", "DUMP_FILE", "DUMP_PART", "INPUT_FILE", "LOG_FILE",
            "SHARED_INPUT", "LammpsSession", "balance_commands", "check_close_pairs",
@@ -57,7 +57,7 @@ CHECKPOINT_RESTARTS = ("checkpoint-a.restart", "checkpoint-b.restart")
 
 
 @dataclass
-class MDResult:
+class LammpsRecord:
     """What a LAMMPS run returns: per-frame thermo (float64), final state, timings, table error."""
 
     step: np.ndarray
@@ -163,12 +163,12 @@ class _FrameActions(ChunkActions):
             self.progress(frame + 1, self.frames)
 
 
-def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | LeptonSpec, dt: float,
+def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | LeptonSpec, dt: float,
                        dump_every: int, frames: int, skin: float = 1.0, progress=None,
                        energy_threshold: float | None = None, rho_max: float = 1.0,
                        v_max: float | None = None, resume: bool = False,
                        stop=None, tilt: float = 0.0, threads: int = 1,
-                       balance: str = "none") -> MDResult:
+                       balance: str = "none") -> LammpsRecord:
     """Run the Lucy MD with velocity Verlet and dump ``frames`` frames, ``dump_every`` steps apart.
 
     Each frame interval is one LAMMPS ``run`` (with its set-up), followed by a checkpoint (a
@@ -185,8 +185,9 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
         Initial positions and velocities (lattice spacings, per time unit m/(D rho0)).
     box_lo, box_hi : array_like, shape (2,)
         Periodic box bounds.
-    table : TableSpec or LeptonSpec
-        How LAMMPS evaluates the pair potential (kernel, m, D; table style and size).
+    pair : TableSpec or LeptonSpec
+        The pair specification: how LAMMPS evaluates the pair potential (kernel, m, D; for a
+        table its style and size).
     dt : float
         Time step.
     dump_every, frames : int
@@ -226,11 +227,11 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
 
     run_dir = Path(run_dir).resolve()  # LAMMPS works inside it; relative paths would break
     n = len(x)
-    h = table.kernel.h
+    h = pair.kernel.h
     threshold = ENERGY_THRESHOLD if energy_threshold is None else energy_threshold
     if v_max is None:
-        v_max = max(float(np.max(np.hypot(v[:, 0], v[:, 1]))), math.sqrt(2.0) * table.D)
-    e_self = 0.5 * n * table.m * table.D**2 * table.kernel.w0
+        v_max = max(float(np.max(np.hypot(v[:, 0], v[:, 1]))), math.sqrt(2.0) * pair.D)
+    e_self = 0.5 * n * pair.m * pair.D**2 * pair.kernel.w0
     t0 = time.perf_counter()
     ckpt_file = run_dir / CHECKPOINT_FILE
     rank0 = mpi_world()[0] == 0  # under MPI, rank 0 alone touches the files
@@ -242,15 +243,15 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
         if rank0:
             # keep the frames up to the checkpoint's; the resumed dump starts after it (delay)
             reopen_dump(run_dir, n, ckpt["frame"] + 1)
-            table.prepare(run_dir)
+            pair.prepare(run_dir)
         lines = (["# --- resumed from the checkpoint at step %d ---" % ckpt["checkpoint_step"]]
                  + fill_template("resume", {"restart_file": ckpt["restart_file"]})
-                 + fill_template(table.template, table.template_values()))
+                 + fill_template(pair.template, pair.template_values()))
     else:
         first, ckpt = 0, None
         rec = {k: [] for k in ("step", "pe", "ke", "press")}
         wall_md = 0.0
-        lines = setup_commands(run_dir, x, v, box_lo, box_hi, table, tilt) if rank0 else []
+        lines = setup_commands(run_dir, x, v, box_lo, box_hi, pair, tilt) if rank0 else []
     at = 1 if resume else 0  # OpenMP first (after the resume note): suffix before the styles
     lines[at:at] = omp_commands(threads)
     lines += fill_template("free_expansion", {"skin": skin, "dt": dt, "dump_every": dump_every,
@@ -271,9 +272,9 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
             if ckpt is not None and ckpt.get("positions_file"):
                 with np.load(run_dir / ckpt["positions_file"]) as z:
                     s.set_positions(z["x"])
-            terr = table.measured_error(run_dir) if rank0 else {}
+            terr = pair.measured_error(run_dir) if rank0 else {}
             frame_actions = _FrameActions(
-                s, run_dir, rec, e0=ckpt["e0"] if ckpt else None, e_self=e_self, m=table.m,
+                s, run_dir, rec, e0=ckpt["e0"] if ckpt else None, e_self=e_self, m=pair.m,
                 threshold=threshold, dump_every=dump_every, frames=frames, tilt=tilt,
                 rank0=rank0, first=first, extra=extra, progress=progress,
                 explain=lambda exc: _explain(exc, dt, h, rho_max, v_max),
@@ -296,7 +297,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, table: TableSpec | Lept
     wall_md -= float(ckpt["wall_md"]) if ckpt else 0.0
     wall_setup = time.perf_counter() - t0 - wall_md
     arrays = {k: np.array(val) for k, val in rec.items()}
-    return MDResult(step=arrays["step"], pe=arrays["pe"], ke=arrays["ke"], press=arrays["press"],
+    return LammpsRecord(step=arrays["step"], pe=arrays["pe"], ke=arrays["ke"], press=arrays["press"],
                     e_self=e_self, x_final=xf, v_final=vf, table_error=terr, wall_md=wall_md,
                     wall_setup=wall_setup, lammps_version=version, extra=extra)
 

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import LammpsError, ParameterError, SetupError
-from .table import LeptonSpec, TableSpec
+from .pair_spec import LeptonSpec, TableSpec
 
 INPUT_FILE = "in.lammps"
 LOG_FILE = "log.lammps"

@@ -11,7 +11,7 @@ Parent side, :func:`run_mpi`
     state), starts the launcher in its own session (so a terminal's Ctrl-C reaches it once, through
     the parent), forwards SIGINT/SIGTERM to it (``mpiexec`` passes them to every rank), reports
     progress from ``checkpoint.json``, and turns the outcome back into an
-    :class:`~pyspam.lammps_engine.MDResult` or the same exception a serial run raises. The
+    :class:`~pyspam.lammps_engine.LammpsRecord` or the same exception a serial run raises. The
     launcher's output goes to ``mpi.log``.
 Worker side, :func:`main`
     every rank calls ``run_free_expansion`` with those arguments; rank 0 writes ``mpi_result.npz``.
@@ -102,7 +102,7 @@ def _spec_to_json(spec) -> dict:
 
 def _spec_from_json(data: dict):
     from .kernels import Lucy
-    from .table import LeptonSpec, TableSpec
+    from .pair_spec import LeptonSpec, TableSpec
 
     data = dict(data)
     cls = {"TableSpec": TableSpec, "LeptonSpec": LeptonSpec}[data.pop("class")]
@@ -148,7 +148,7 @@ def _rebuild(info: dict, stop) -> PyspamError:
     return exc
 
 
-def run_mpi(run_dir, x, v, box_lo, box_hi, *, table, nprocs: int, progress=None, stop=None,
+def run_mpi(run_dir, x, v, box_lo, box_hi, *, pair, nprocs: int, progress=None, stop=None,
             **kwargs):
     """:func:`~pyspam.lammps_engine.run_free_expansion` over ``nprocs`` MPI ranks.
 
@@ -161,7 +161,7 @@ def run_mpi(run_dir, x, v, box_lo, box_hi, *, table, nprocs: int, progress=None,
         Initial positions and velocities.
     box_lo, box_hi : array_like, shape (2,)
         Periodic box bounds.
-    table : TableSpec or LeptonSpec
+    pair : TableSpec or LeptonSpec
         The pair potential's specification.
     nprocs : int
         MPI ranks (> 1).
@@ -173,12 +173,12 @@ def run_mpi(run_dir, x, v, box_lo, box_hi, *, table, nprocs: int, progress=None,
 
     Returns
     -------
-    MDResult
+    LammpsRecord
         As a serial run's; ``wall_setup`` here is everything but ``wall_md`` seen from the parent
         (launching the ranks included); ``extra`` holds ``np``, the atoms each rank owned at
         the first and last frames, and rank 0's peak resident memory (MB).
     """
-    from .lammps_engine import CHECKPOINT_FILE, DUMP_PART, MDResult, finalize_dump
+    from .lammps_engine import CHECKPOINT_FILE, DUMP_PART, LammpsRecord, finalize_dump
 
     run_dir = Path(run_dir).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -192,7 +192,7 @@ def run_mpi(run_dir, x, v, box_lo, box_hi, *, table, nprocs: int, progress=None,
     np.savez(tmp, x=np.asarray(x, float), v=np.asarray(v, float), box_lo=np.asarray(box_lo, float),
              box_hi=np.asarray(box_hi, float))
     os.replace(tmp, run_dir / STATE_FILE)
-    write_json_atomic(run_dir / JOB_FILE, {"table": _spec_to_json(table), "kwargs": kwargs,
+    write_json_atomic(run_dir / JOB_FILE, {"pair": _spec_to_json(pair), "kwargs": kwargs,
                                            "nprocs": int(nprocs)})
     cmd = [*words, "-n", str(int(nprocs)), sys.executable, "-m", "pyspam.mpi_worker", str(run_dir)]
     frames = int(kwargs.get("frames", 0))
@@ -259,7 +259,7 @@ def run_mpi(run_dir, x, v, box_lo, box_hi, *, table, nprocs: int, progress=None,
     result.unlink()
     meta = json.loads(str(arrays.pop("meta")))
     wall_setup = time.perf_counter() - t0 - meta["wall_md"]
-    return MDResult(step=arrays["step"], pe=arrays["pe"], ke=arrays["ke"], press=arrays["press"],
+    return LammpsRecord(step=arrays["step"], pe=arrays["pe"], ke=arrays["ke"], press=arrays["press"],
                     e_self=meta["e_self"], x_final=arrays["x_final"], v_final=arrays["v_final"],
                     table_error=meta["table_error"], wall_md=meta["wall_md"],
                     wall_setup=wall_setup, lammps_version=meta["lammps_version"],
@@ -318,9 +318,9 @@ def main(argv=None) -> int:
         job = json.loads((run_dir / JOB_FILE).read_text())
         with np.load(run_dir / STATE_FILE) as z:
             x, v, box_lo, box_hi = z["x"], z["v"], z["box_lo"], z["box_hi"]
-        table = _spec_from_json(job["table"])
+        pair = _spec_from_json(job["pair"])
         with StopRequest() as stop:
-            md = run_free_expansion(run_dir, x, v, box_lo, box_hi, table=table, stop=stop,
+            md = run_free_expansion(run_dir, x, v, box_lo, box_hi, pair=pair, stop=stop,
                                     **job["kwargs"])
     except (Interrupted, InstabilityError, LammpsError) as exc:
         # decided from collective values (or LAMMPS's error->all): every rank is here alike

@@ -83,7 +83,7 @@ __all__ = [
     "INTEGRATORS",
     "Energies",
     "spam_energy",
-    "RunRecord",
+    "NumpyRecord",
     "Periodic",
     "drive",
     "run",
@@ -256,7 +256,7 @@ def drive(state, advance, steps: int, actions=()):
 
 
 @dataclass(frozen=True, eq=False)
-class RunRecord:
+class NumpyRecord:
     """Summary of a :func:`run`.
 
     Attributes
@@ -369,7 +369,7 @@ def run(
     -------
     state : State
         Final state (positions continuous, not wrapped).
-    record : RunRecord
+    record : NumpyRecord
         Steps, wall time and energies at the dumped frames.
     """
     dt = check_positive("dt", dt)
@@ -440,7 +440,7 @@ def run(
         actions.append((Periodic(check_every), guard))
     state = drive(state, lambda st: step_fn(st, dt, force), steps, actions)
     wall = time.perf_counter() - t0
-    record = RunRecord(
+    record = NumpyRecord(
         steps=steps,
         wall_time=wall,
         integrator=integrator,

@@ -100,7 +100,7 @@ __all__ = [
     "half_kick_force",
     "constrain_full_step",
     "ShearGuard",
-    "ShearRecord",
+    "NumpyShearRecord",
     "run_shear",
     "VARIANTS",
     "ENSEMBLES",
@@ -418,7 +418,7 @@ class _Sheared:
 
 
 @dataclass(frozen=True, eq=False)
-class ShearRecord:
+class NumpyShearRecord:
     """Per-step record of :func:`run_shear` (index 0 is the initial state).
 
     Attributes (arrays of shape (steps + 1,) unless said)
@@ -454,7 +454,7 @@ class ShearRecord:
 
 def run_shear(x0, v0, box, kernel: Lucy, eos, *, rate: float, dt: float, steps: int,
               energy: float | None = None, m: float = 1.0, ensemble: str = "isoenergetic",
-              variant: str = "sllod", skin: float = 1.0, box_lag: bool = False) -> ShearRecord:
+              variant: str = "sllod", skin: float = 1.0, box_lag: bool = False) -> NumpyShearRecord:
     """Integrate Gaussian SLLOD with Lees-Edwards images (the scheme of the module notes).
 
     Parameters
@@ -556,7 +556,7 @@ def run_shear(x0, v0, box, kernel: Lucy, eos, *, rate: float, dt: float, steps: 
     x, v = st.x, st.v
     tilt_end = rate * ly * steps * dt  # the tilt at the final time
     xw, vw = wrap_lees_edwards(x, v, box, tilt_end, rate)
-    return ShearRecord(time=dt * np.arange(n1), pk=pk, pphi=pphi, internal=rec["internal"],
+    return NumpyShearRecord(time=dt * np.arange(n1), pk=pk, pphi=pphi, internal=rec["internal"],
                        kinetic=rec["kinetic"], zeta=rec["zeta"], zeta_gauss=rec["zeta_gauss"],
                        x=xw, v=vw, tilt=tilt_end, wall=time.perf_counter() - t0,
                        guard=guard.summary())

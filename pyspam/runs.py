@@ -25,7 +25,7 @@ from .plots import plot_entropy
 from .results import write_json_atomic, write_npz_atomic, write_results
 from .scenes import FreeExpansion, check_int
 from .stability import ENERGY_THRESHOLD
-from .table import LeptonSpec, TableSpec
+from .pair_spec import LeptonSpec, TableSpec
 from .space import Box
 
 RESULTS_FILE = "results.h5"
@@ -89,7 +89,7 @@ def new_run_dir(out, force: bool, stem: str, create: bool = True) -> Path:
 
 
 @dataclass
-class RunReport:
+class ExpandReport:
     run_dir: Path | None
     results_file: Path
     attrs: dict
@@ -101,7 +101,7 @@ ENGINES = {"lammps": ("verlet",), "numpy": ("verlet", "rk4")}
 
 
 @dataclass
-class EngineRun:
+class EngineRecord:
     """What any engine hands the pipeline: per-frame steps and float64 total energies, the final
     state (ordered by id), wall times, and how the forces were evaluated with their error."""
 
@@ -181,38 +181,38 @@ def check_parallel(engine: str, nprocs=1, threads=1, balance: str | None = None,
 
 def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress, *,
                resume: bool = False, stop=None, nprocs: int = 1, threads: int = 1,
-               balance: str = "none") -> EngineRun:
+               balance: str = "none") -> EngineRecord:
     """The LAMMPS engine, in-process (``nprocs`` 1, ``threads`` OpenMP threads) or over
     ``nprocs`` MPI ranks (:func:`pyspam.mpi_worker.run_mpi`, the same call on every rank)."""
     if pair == "lepton":
-        table = LeptonSpec(scene.kernel, m=scene.m, D=scene.D)
+        spec = LeptonSpec(scene.kernel, m=scene.m, D=scene.D)
         extra = {}
     else:
-        table = TableSpec(scene.kernel, m=scene.m, D=scene.D)
-        extra = {"table_style": table.style, "table_n": table.n, "table_r_inner": table.r_inner}
+        spec = TableSpec(scene.kernel, m=scene.m, D=scene.D)
+        extra = {"table_style": spec.style, "table_n": spec.n, "table_r_inner": spec.r_inner}
     kwargs = dict(dt=scene.dt, dump_every=scene.dump_every, frames=scene.frames,
                   skin=NEIGHBOUR_SKIN, resume=resume, tilt=float(state.tilt), threads=threads,
                   balance=balance)
     if nprocs > 1:
         from .mpi_worker import run_mpi
 
-        md = run_mpi(run_dir, state.x, state.v, state.box_lo, state.box_hi, table=table,
+        md = run_mpi(run_dir, state.x, state.v, state.box_lo, state.box_hi, pair=spec,
                      nprocs=nprocs, progress=progress, stop=stop, **kwargs)
     else:
         md = run_free_expansion(run_dir, state.x, state.v, state.box_lo, state.box_hi,
-                                table=table, progress=progress, stop=stop, **kwargs)
-    info = {"engine": "lammps", "integrator": "verlet", "pair_style": table.pair_style,
-            "method": f"lammps-verlet-{table.name}", **extra, **md.table_error,
+                                pair=spec, progress=progress, stop=stop, **kwargs)
+    info = {"engine": "lammps", "integrator": "verlet", "pair_style": spec.pair_style,
+            "method": f"lammps-verlet-{spec.name}", **extra, **md.table_error,
             **{k: val for k, val in md.extra.items()
                if k.startswith(("atoms_per_rank", "peak_rss", "wall_md_all"))}}
-    return EngineRun(md.step, md.E_total, md.x_final, md.v_final, md.wall_md, md.wall_setup, info)
+    return EngineRecord(md.step, md.E_total, md.x_final, md.v_final, md.wall_md, md.wall_setup, info)
 
 
 NUMPY_CHECKPOINT = "checkpoint.npz"
 
 
 def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progress, *,
-              resume: bool = False, stop=None) -> EngineRun:
+              resume: bool = False, stop=None) -> EngineRecord:
     """The numpy engine with a checkpoint (``checkpoint.npz``, written atomically) at every frame."""
     from . import numpy_engine
     from .lammps_engine import DUMP_PART, finalize_dump, reopen_dump
@@ -245,7 +245,7 @@ def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progr
             "method": f"numpy-{integrator}", "table_force_error": 0.0, "table_energy_error": 0.0,
             "neighbour_builds": rec.neighbour_builds, "force_evaluations": rec.force_evaluations}
     x_final = cell.wrap(final.x) + state.box_lo
-    return EngineRun(np.asarray(rec.dump_steps), rec.total, x_final, final.v, rec.wall_time,
+    return EngineRecord(np.asarray(rec.dump_steps), rec.total, x_final, final.v, rec.wall_time,
                      wall - rec.wall_time, info)
 
 
@@ -298,7 +298,7 @@ def _partial_results(run_dir: Path, scene: FreeExpansion, base_attrs: dict, reas
 def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator: str = "verlet",
            pair: str = "table", reversal: int = 0, force: bool = False, verbose: bool = False,
            command_line: str = "", resume: bool = False, nprocs: int = 1, threads: int = 1,
-           balance: str | None = None, oversubscribe: bool = False) -> RunReport:
+           balance: str | None = None, oversubscribe: bool = False) -> ExpandReport:
     """Run the free expansion, analyse its dump, write ``results.h5`` and ``entropy.png``.
 
     ``engine`` is ``"lammps"`` (the Lucy pair potential, velocity Verlet) or ``"numpy"`` (the SPAM
@@ -397,10 +397,10 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     path = write_results(run_dir / RESULTS_FILE, attrs, series, force=True)
     plot_entropy(series, run_dir / PLOT_FILE,
                  f"free expansion, N = {scene.n}, h = {scene.h:g}, {md.info['method']}")
-    return RunReport(run_dir, path, attrs, series)
+    return ExpandReport(run_dir, path, attrs, series)
 
 
-def resume(run_dir, *, verbose: bool = False, command_line: str = "") -> RunReport:
+def resume(run_dir, *, verbose: bool = False, command_line: str = "") -> ExpandReport:
     """Continue an interrupted ``pyspam expand`` run from its last checkpoint."""
     run_dir = Path(run_dir)
     spec = run_dir / RUN_FILE
@@ -426,7 +426,7 @@ def resume(run_dir, *, verbose: bool = False, command_line: str = "") -> RunRepo
 
 def analyze(dump, out, *, h: float = 6.0, dt: float = 0.05, grid: float | None = 1.0,
             tau: float | None = None, force: bool = False, verbose: bool = False,
-            command_line: str = "", backend: str = "serial", workers: int = 1) -> RunReport:
+            command_line: str = "", backend: str = "serial", workers: int = 1) -> ExpandReport:
     """Analyse any LAMMPS text dump with id, x, y, z, vx, vy, vz; write ``out`` (an HDF5 file).
 
     ``tau`` defaults to the box side over c0 (2L/c0 for a free-expansion box of side 2L).
@@ -447,7 +447,7 @@ def analyze(dump, out, *, h: float = 6.0, dt: float = 0.05, grid: float | None =
              "wall_analysis": time.perf_counter() - t0, "command_line": command_line, **versions()}
     out.parent.mkdir(parents=True, exist_ok=True)
     path = write_results(out, attrs, series, force=force)
-    return RunReport(None, path, attrs, series)
+    return ExpandReport(None, path, attrs, series)
 
 
 def summary_table(series: dict, rows: int = 11) -> str:

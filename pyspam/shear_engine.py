@@ -84,7 +84,7 @@ from .numpy_shear import (ShearGuard, constrain_full_step, half_kick_force, pecu
                           reduce_tilt, run_shear)
 from .results import write_json_atomic, write_npz_atomic
 from .shear import DEFAULT_CHUNKS, NEIGHBOUR_SKIN, QUANTITIES, Shear
-from .table import TableSpec
+from .pair_spec import TableSpec
 
 MELT_DIR = "melt"
 FIX_ERGOSTAT = "ergostat"  # the fix external ID in lammps_inputs/shear.in
@@ -281,7 +281,7 @@ class GaussianErgostat:
 
 
 @dataclass
-class ShearRun:
+class LammpsShearRecord:
     """What a LAMMPS shear run returns.
 
     ``samples`` (S, len(QUANTITIES)) are means over ``sample_every`` steps ending at
@@ -400,7 +400,7 @@ class _ShearActions(ChunkActions):
 def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, pair,
                 record: bool = True, checkpoints: int = 20, dump_every: int = 0,
                 progress=None, lammps_remap: bool = False, stop=None, save: bool = False,
-                resume: bool = False) -> ShearRun:
+                resume: bool = False) -> LammpsShearRecord:
     """One LAMMPS session of the shear template (also the melt, at rate 0).
 
     The run is split into ``checkpoints`` chunks, each one LAMMPS ``run`` with its own set-up;
@@ -485,7 +485,7 @@ def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, p
     wall_md -= float(ckpt["wall_md"]) if ckpt else 0.0
     wall_setup = time.perf_counter() - t0 - wall_md
     samples = np.array(cb.samples).reshape(-1, len(QUANTITIES))
-    return ShearRun(samples=samples, sample_steps=np.array(cb.sample_steps, dtype=np.int64),
+    return LammpsShearRecord(samples=samples, sample_steps=np.array(cb.sample_steps, dtype=np.int64),
                     checkpoint_step=np.array(ck_step), checkpoint_E_total=np.array(ck_e),
                     checkpoint_Pxy_lammps=np.array(ck_pxy), x_final=xf, v_final=vf,
                     tilt_final=tilt, wall_md=wall_md, wall_setup=wall_setup, table_error=terr,
@@ -550,7 +550,7 @@ def saved_start(scene: Shear, run_dir, *, pair=None, stop=None) -> ShearStart:
 
 def run_lammps_shear(scene: Shear, run_dir, start: ShearStart, *, pair=None, dump: bool = False,
                      checkpoints: int = DEFAULT_CHUNKS, progress=None, stop=None,
-                     save: bool = False, resume: bool = False) -> ShearRun:
+                     save: bool = False, resume: bool = False) -> LammpsShearRecord:
     """Run the shear in LAMMPS from ``start`` (template ``lammps_inputs/shear.in``).
 
     Parameters

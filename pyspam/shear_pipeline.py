@@ -20,7 +20,7 @@ from .shear import QUANTITIES, SERIES_UNITS, TABLE_RATES, Shear, table_i_row
 from .shear_engine import (CHECKPOINT_FILE, CHECKPOINT_SETS, NEIGHBOUR_SKIN, START_FILE,
                            run_lammps_shear, saved_start)
 from .shear_stats import compare_table_i, summarize
-from .table import TableSpec
+from .pair_spec import TableSpec
 
 RESULTS_FILE = "results.h5"
 RUN_FILE = "run.json"  # the parameters of a run, for --resume
@@ -76,7 +76,7 @@ def shear(scene: Shear, out=None, *, force: bool = False, dump: bool = False,
     from .errors import InstabilityError, Interrupted
     from .interrupt import StopRequest
     from .runs import new_run_dir, progress_bar, versions
-    from .table import LeptonSpec
+    from .pair_spec import LeptonSpec
 
     t0 = time.perf_counter()
     chunks = scene.chunks(checkpoint_every)
@@ -189,7 +189,7 @@ def resume_shear(run_dir, *, verbose: bool = False, command_line: str = "", echo
 
     Returns the :class:`ShearReport` of a single run, or ``(rows, root)`` of a table, whose
     finished rates are read back and whose interrupted one is resumed."""
-    from .table import LeptonSpec
+    from .pair_spec import LeptonSpec
 
     run_dir = Path(run_dir)
     data = _read_run(run_dir)

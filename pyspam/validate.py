@@ -21,7 +21,7 @@ from .eos import IsomorphicIdealGas
 from .lammps_engine import lammps_forces, sample_trajectory
 from .runs import expand, new_run_dir
 from .scenes import FreeExpansion
-from .table import LeptonSpec, TableSpec
+from .pair_spec import LeptonSpec, TableSpec
 from .space import Box
 
 #: relative force agreement numpy vs exact Lepton that counts as round-off: ~100 pair terms of

@@ -11,7 +11,7 @@ from pyspam.errors import DumpError, ParameterError
 from pyspam.kernels import Lucy
 from pyspam.lammps_engine import DUMP_FILE, run_free_expansion
 from pyspam.scenes import FreeExpansion
-from pyspam.table import TableSpec
+from pyspam.pair_spec import TableSpec
 
 LN_HALF = math.log(0.5)  # ln(e/rho) = ln(D^2/2m) for any state at rest
 
@@ -99,7 +99,7 @@ def short_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("short")
     scene = FreeExpansion(side=16)
     st = scene.initial_state()
-    md = run_free_expansion(d, st.x, st.v, st.box_lo, st.box_hi, table=TableSpec(scene.kernel),
+    md = run_free_expansion(d, st.x, st.v, st.box_lo, st.box_hi, pair=TableSpec(scene.kernel),
                             dt=0.05, dump_every=150, frames=3)
     return scene, st, md, d / DUMP_FILE
 
@@ -254,7 +254,7 @@ def test_hexagonal_run_dump_equals_float64(tmp_path):
     scene = FreeExpansion(side=14, cell="hex")
     st = scene.initial_state()
     md = run_free_expansion(tmp_path, st.x, st.v, st.box_lo, st.box_hi,
-                            table=TableSpec(scene.kernel), dt=0.05, dump_every=100, frames=3,
+                            pair=TableSpec(scene.kernel), dt=0.05, dump_every=100, frames=3,
                             tilt=st.tilt)
     assert md.E_total[0] == pytest.approx(scene.n * scene.energy, rel=1e-6)
     assert np.max(np.abs(md.energy_error)) < 1e-5
@@ -313,7 +313,7 @@ def test_fast_reader_reads_what_the_stock_reader_reads(tmp_path, small_expansion
         scene = FreeExpansion(side=24, t_end=0.5, frames=4, cell="hex")
         st = scene.initial_state()
         run_free_expansion(tmp_path, st.x, st.v, st.box_lo, st.box_hi,
-                           table=TableSpec(scene.kernel), dt=scene.dt,
+                           pair=TableSpec(scene.kernel), dt=scene.dt,
                            dump_every=scene.dump_every, frames=scene.frames, tilt=st.tilt)
         path = tmp_path / DUMP_FILE
     fast = open_dump(path, dt=0.05)

@@ -9,11 +9,11 @@ from pyspam.kernels import Lucy
 from pyspam.lammps_engine import (DUMP_FILE, INPUT_FILE, LOG_FILE, fill_template,
                                   run_free_expansion)
 from pyspam.scenes import FreeExpansion
-from pyspam.table import TableSpec
+from pyspam.pair_spec import TableSpec
 
 
 def run(tmp_path, x, v, lo, hi, h=6.0, dt=0.05, dump_every=10, frames=3):
-    return run_free_expansion(tmp_path, x, v, lo, hi, table=TableSpec(Lucy(h)), dt=dt,
+    return run_free_expansion(tmp_path, x, v, lo, hi, pair=TableSpec(Lucy(h)), dt=dt,
                               dump_every=dump_every, frames=frames)
 
 
@@ -72,13 +72,13 @@ def test_coincident_particles_refused_before_lammps(tmp_path):
     """Two coincident particles are closer than any table's inner point (LAMMPS would abort) and
     give Lepton a NaN force: refused with a message that says what to use instead."""
     from pyspam.errors import PyspamError
-    from pyspam.table import LeptonSpec
+    from pyspam.pair_spec import LeptonSpec
 
     x = uniform_lattice(14)
     x[1] = x[0]
     for pair in (TableSpec(Lucy(6.0)), LeptonSpec(Lucy(6.0))):
         with pytest.raises(PyspamError, match="particles 1 and 2 .*engine numpy") as err:
-            run_free_expansion(tmp_path, x, np.zeros_like(x), [0, 0], [14, 14], table=pair,
+            run_free_expansion(tmp_path, x, np.zeros_like(x), [0, 0], [14, 14], pair=pair,
                                dt=0.05, dump_every=10, frames=2)
         assert "\n" not in str(err.value)
 
@@ -90,7 +90,7 @@ def test_lammps_error_is_one_line_and_keeps_files(tmp_path):
     scene = FreeExpansion(side=16)
     st = scene.initial_state()
     with pytest.raises(LammpsError) as err:
-        run_free_expansion(tmp_path, st.x, st.v, st.box_lo, st.box_hi, table=TableSpec(Lucy(6.0)),
+        run_free_expansion(tmp_path, st.x, st.v, st.box_lo, st.box_hi, pair=TableSpec(Lucy(6.0)),
                            dt=12.8, dump_every=1, frames=6, energy_threshold=math.inf)
     msg = str(err.value)
     assert "\n" not in msg and "Lost atoms" in msg and "try --dt" in msg
@@ -106,7 +106,7 @@ def test_energy_guard_stops_unstable_run(tmp_path):
     scene = FreeExpansion(side=16)
     st = scene.initial_state()
     with pytest.raises(InstabilityError) as err:
-        run_free_expansion(tmp_path, st.x, st.v, st.box_lo, st.box_hi, table=TableSpec(Lucy(6.0)),
+        run_free_expansion(tmp_path, st.x, st.v, st.box_lo, st.box_hi, pair=TableSpec(Lucy(6.0)),
                            dt=3.2, dump_every=4, frames=6)
     assert err.value.step == 4
     assert "step 4" in str(err.value) and "try --dt 0.2" in str(err.value)
@@ -131,7 +131,7 @@ def test_lepton_and_table_agree(tmp_path):
     """The exact Lepton formula and the table give the same forces within the table's measured
     error, and the same energy within its energy error (per pair, times the pair count)."""
     from pyspam.lammps_engine import lammps_forces
-    from pyspam.table import LeptonSpec
+    from pyspam.pair_spec import LeptonSpec
 
     rng = np.random.default_rng(5)
     x = rng.uniform(0, 14, (200, 2))

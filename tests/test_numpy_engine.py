@@ -571,7 +571,7 @@ def test_hexagonal_cell_forces_equal_lammps_triclinic_box(tmp_path):
     from pyspam.lammps_engine import lammps_forces
     from pyspam.scenes import FreeExpansion
     from pyspam.space import Box
-    from pyspam.table import LeptonSpec
+    from pyspam.pair_spec import LeptonSpec
 
     scene = FreeExpansion(side=12, cell="hex")
     st = scene.initial_state()

@@ -54,7 +54,7 @@ def test_lammps_still_gives_the_stored_forces(forces, tmp_path):
     """The same state through LAMMPS now (pair_style lepton): the stored forces to 1e-12, so the
     stored data stay a valid stand-in for a live LAMMPS."""
     from pyspam.lammps_engine import lammps_forces
-    from pyspam.table import LeptonSpec
+    from pyspam.pair_spec import LeptonSpec
 
     f, pe, _ = lammps_forces(tmp_path, forces["x"], np.zeros(2), forces["box"],
                              LeptonSpec(Lucy(float(forces["h"]))))

@@ -23,7 +23,7 @@ from pyspam.shear_engine import (ShearStart, fluid_start, measure_sllod_coupling
                                  run_lammps_shear, run_numpy_shear)
 from pyspam.shear_pipeline import shear
 from pyspam.shear_stats import summarize
-from pyspam.table import LeptonSpec
+from pyspam.pair_spec import LeptonSpec
 
 
 def q(name):

@@ -18,7 +18,7 @@ from helpers import run_cli, run_main
 from pyspam.results import read_results
 from pyspam.shear import Shear
 from pyspam.shear_engine import _lammps_run, chunk_ends, fluid_start
-from pyspam.table import TableSpec
+from pyspam.pair_spec import TableSpec
 
 #: N = 64, 30000 steps in 30 checkpointed chunks, a box flip every 2000 steps; about 5 s here
 RUN = ["--rate", 0.1, "--time", 150, "--side", 8, "--checkpoint-every", 5, "--quiet"]

@@ -26,7 +26,7 @@ from pyspam.lammps_engine import lammps_forces
 from pyspam.results import read_results
 from pyspam.runs import expand
 from pyspam.scenes import FreeExpansion
-from pyspam.table import LeptonSpec
+from pyspam.pair_spec import LeptonSpec
 
 HERE = Path(__file__).resolve().parent
 BOX = 16.0

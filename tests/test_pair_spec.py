@@ -4,7 +4,7 @@ import pytest
 from pyspam.errors import ParameterError
 from pyspam.kernels import Lucy
 from pyspam.lammps_engine import LammpsSession
-from pyspam.table import TableSpec, table_error
+from pyspam.pair_spec import TableSpec, table_error
 
 
 def lammps_table_error(tmp_path, spec):

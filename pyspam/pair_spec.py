@@ -1,4 +1,4 @@
-"""Table layer: how LAMMPS evaluates the isomorphic pair potential phi = m D^2 w.
+"""Pair-specification layer: how LAMMPS evaluates the isomorphic pair potential phi = m D^2 w.
 
 :class:`TableSpec` is a ``pair_style table`` (the default), :class:`LeptonSpec` the exact formula
 through ``pair_style lepton``. Both fill a pair template in ``lammps_inputs/`` and report their
