@@ -111,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "table (stability.csv, stability.md); exit status 1 if any behaves wrongly.")
     bs.add_argument("--quick", action="store_true", help="small versions (about 10 s)")
     bs.add_argument("--out", required=True, metavar="DIR", help="directory for the report")
-    from .accuracy import add_accuracy_parser
+    from .accuracy_report import add_accuracy_parser
     from .shear_cli import add_shear_parser
 
     add_accuracy_parser(bsub)
@@ -146,7 +146,7 @@ def _run(args, command_line: str, argv) -> int:
 
         return run_shear_command(args, command_line, argv)
     if args.command == "bench" and args.study == "accuracy":
-        from .accuracy import accuracy_main
+        from .accuracy_report import accuracy_main
 
         return accuracy_main(args, command_line)
     if args.command == "bench" and args.study == "stability":

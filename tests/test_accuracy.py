@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from pyspam.accuracy import (COLUMNS, METHODS, AccuracyConfig, accuracy_main, add_accuracy_parser,
-                             asymptotic_points, full_config, method_spec, quick_config, read_csv,
-                             recommendations, run_accuracy)
+from pyspam.accuracy import (COLUMNS, METHODS, AccuracyConfig, asymptotic_points, full_config,
+                             method_spec, quick_config, recommendations)
+from pyspam.accuracy_report import accuracy_main, add_accuracy_parser, read_csv, run_accuracy
 from pyspam.errors import OutputExistsError, ParameterError
 from pyspam.kernels import Lucy
 
@@ -219,7 +219,7 @@ def test_a_failed_run_is_a_row_not_an_exception(monkeypatch, failure, expect):
 def test_accuracy_main_prints_table_and_summary(tmp_path, monkeypatch, capsys):
     import argparse
 
-    import pyspam.accuracy as acc
+    import pyspam.accuracy_report as acc
 
     tiny = AccuracyConfig(side=8, dts=(0.1, 0.2), methods=("lammps-verlet-table-linear-20000",
                                                             "numpy-rk4"),
