@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-import pyspam.shear_engine as shear_engine
+import pyspam.shear_ergostat as shear_ergostat
 from pyspam import cli
 from pyspam.eos import IsomorphicIdealGas
 from pyspam.errors import InstabilityError, OutputExistsError
@@ -128,7 +128,7 @@ def test_wrong_multiplier_stops_the_run_invalid(tmp_path, monkeypatch, capsys):
         fe, zeta = half_kick_force(c, f, virial_xy, rate, m, ensemble, coupling)
         return 1.5 * fe, zeta
 
-    monkeypatch.setattr(shear_engine, "half_kick_force", wrong)
+    monkeypatch.setattr(shear_ergostat, "half_kick_force", wrong)
     out = tmp_path / "run"
     rc = cli.main(["shear", "--rate", "0.1", "--time", "20", "--side", "9", "--out", str(out),
                    "--quiet"])
