@@ -324,7 +324,7 @@ def check_close_pairs(x, box_lo, box_hi, pair: TableSpec | LeptonSpec, tilt: flo
     first point (LAMMPS would abort), or exactly coincident particles for Lepton (NaN force)."""
     from scipy.spatial import cKDTree
 
-    from .analysis import hex_as_rectangle, wrap
+    from .fields import hex_as_rectangle, wrap
     from .errors import PyspamError
 
     r_min = getattr(pair, "r_inner", 0.0)

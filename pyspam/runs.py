@@ -11,7 +11,7 @@ import os
 import platform
 import shlex
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -179,6 +179,31 @@ def check_parallel(engine: str, nprocs=1, threads=1, balance: str | None = None,
     return nprocs, threads, balance
 
 
+def check_numpy_hex(scene: FreeExpansion) -> None:
+    """The numpy engine's hexagonal cell finds pairs through sheared images, which needs the
+    cell's sides above twice the cutoff plus skin stretched by its tilt
+    (:func:`pyspam.neighbours.check_sheared_box`): refuse a smaller ``side`` up front, naming the
+    smallest that works (LAMMPS runs any hexagonal cell the scene allows)."""
+    from .neighbours import check_sheared_box
+
+    cut = scene.kernel.radius + NEIGHBOUR_SKIN
+    try:
+        check_sheared_box(scene.box_extent, cut)
+    except ParameterError:
+        side = scene.side
+        while True:
+            side += 1
+            try:
+                check_sheared_box(replace(scene, side=side).box_extent, cut)
+                break
+            except ParameterError:
+                continue
+        raise ParameterError("side", f"at least {side} for the hexagonal cell with --engine numpy "
+                             f"at h = {scene.h:g} (its sheared images need the cell wider than "
+                             "twice h + skin, stretched by the tilt); LAMMPS runs smaller cells",
+                             scene.side) from None
+
+
 def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress, *,
                resume: bool = False, stop=None, nprocs: int = 1, threads: int = 1,
                balance: str = "none") -> EngineRecord:
@@ -326,6 +351,8 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     nprocs, threads, balance = check_parallel(engine, nprocs, threads, balance, oversubscribe)
     parallel = {"nprocs": nprocs, "threads": threads, "balance": balance,
                 "oversubscribe": bool(oversubscribe)}
+    if engine == "numpy" and scene.cell == "hex":
+        check_numpy_hex(scene)
     reversal = check_int("reversal", reversal, 0)
     t0 = time.perf_counter()
     if not resume:

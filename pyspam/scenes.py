@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis import particle_fields
+from .fields import particle_fields
 from .errors import ParameterError
 from .eos import IsomorphicIdealGas
 from .kernels import Lucy, check_positive

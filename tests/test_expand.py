@@ -128,6 +128,8 @@ def test_existing_output_is_never_overwritten(tmp_path):
     (["--energy", "-1"], "--energy must be a finite number > 0"),
     (["--reversal", "-3"], "--reversal must be an integer >= 0"),
     (["--cell", "round"], "--cell must be one of square, hex"),
+    (["--cell", "hex", "--engine", "numpy", "--side", "8"], "--side must be at least 11 for the "
+     "hexagonal cell with --engine numpy"),
     (["--energy", "0.2"], "--energy must be above the lattice's internal energy"),
 ])
 def test_bad_expand_input(tmp_path, capsys, args, needle):
