@@ -13,7 +13,7 @@ import csv
 import math
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -33,11 +33,15 @@ from .scenes import square_lattice
 
 @dataclass
 class Outcome:
+    """One run of a case: what was run, what happened, the figure it is judged by (an energy
+    error, a distance), the case's own verdict, and further figures by name (``detail``)."""
+
     case: str
     run: str
     happened: str
     figure: float
     ok: bool
+    detail: dict = field(default_factory=dict)
 
 
 def lattice(side: int, spacing: float = 1.0) -> np.ndarray:
@@ -83,7 +87,8 @@ def case_dt_limit(workdir: Path, quick: bool) -> list[Outcome]:
             ok = dt > est / 2 and "try --dt" in str(exc) and "\n" not in str(exc)
             happened = text
         rows.append(Outcome("1 dt past the stability limit", f"side {side}, dt {dt:g} "
-                            f"(estimate {est:.2f})", happened, drift, ok))
+                            f"(estimate {est:.2f})", happened, drift, ok,
+                            {"dt": dt, "estimate": est, "stopped": exc is not None}))
     return rows
 
 
@@ -214,7 +219,7 @@ def case_cold_dense(workdir: Path, quick: bool) -> list[Outcome]:
     return [Outcome("6 cold dense lattice, long", f"N = {len(x)}, kT ~ 1e-4, {steps} steps "
                     f"(t = {steps * 0.05:g})", f"ran, energy error {drift:.1e}, close pairs "
                     f"(r < 0.25) over time: {close[0]} .. max {max(close)} .. last {close[-1]}",
-                    float(max(close)), drift < 1e-4)]
+                    drift, drift < 1e-4, {"close_pairs_max": max(close)})]
 
 
 def case_boundary_crossing(workdir: Path, quick: bool) -> list[Outcome]:
@@ -243,7 +248,7 @@ def case_boundary_crossing(workdir: Path, quick: bool) -> list[Outcome]:
     return [Outcome("7 fast boundary crossings", f"E/N = 20, N = {scene.n}, {steps} steps",
                     f"all {scene.n} atoms kept; default vs rebuilt-every-step {d_ok:.1e}; "
                     f"stale list {d_bad:.1e}; each atom crossed the box about {crossed:.1f} times",
-                    d_ok, d_ok < 1e-9 and d_bad > 1e-6)]
+                    d_ok, d_ok < 1e-9 and d_bad > 1e-6, {"stale": d_bad, "crossings": crossed})]
 
 
 def case_long_run(workdir: Path, quick: bool) -> list[Outcome]:

@@ -17,5 +17,6 @@ def test_validate_side_32(tmp_path):
 @pytest.mark.parametrize("case", extremes.CASES, ids=lambda c: c.__name__)
 def test_extreme_case_full_size(case, tmp_path):
     """Every stiff and extreme case at the size ``pyspam bench stability`` runs it."""
-    rows = case(tmp_path, quick=False)
-    assert not [(r.run, r.happened) for r in rows if not r.ok]
+    from test_extremes import CHECKS  # the bounds, pinned in the tests
+
+    CHECKS[case.__name__](case(tmp_path, quick=False))
