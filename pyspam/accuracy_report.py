@@ -267,6 +267,7 @@ def add_accuracy_parser(subparsers):
                    help="small system, few time steps, one repeat (under two minutes)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument("--force", action="store_true", help="overwrite a previous study in DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.set_defaults(bench_main=accuracy_main)
     return p
 
@@ -282,7 +283,8 @@ def accuracy_main(args, command_line: str | None = None) -> int:
     if command_line is None:
         command_line = shlex.join(["pyspam", *sys.argv[1:]])
     result = run_accuracy(args.out, quick=bool(getattr(args, "quick", False)),
-                          progress=lambda msg: print(msg, file=sys.stderr, flush=True),
+                          progress=(lambda msg: None) if getattr(args, "quiet", False)
+                          else (lambda msg: print(msg, file=sys.stderr, flush=True)),
                           force=bool(getattr(args, "force", False)), command=command_line)
     print(format_rows(result["rows"]))
     print()

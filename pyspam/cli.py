@@ -1,4 +1,9 @@
-"""Command-line layer: ``pyspam expand`` and ``pyspam analyze``.
+"""Command-line layer: ``pyspam`` and its commands (``expand``, ``analyze``, ``validate``,
+``bench``; ``shear`` is :mod:`pyspam.shear_cli`).
+
+``pyspam`` alone lists the commands, ``pyspam --version`` prints the versions of pyspam and LAMMPS,
+every command's ``--help`` ends with examples (:data:`EXAMPLES`) and ``--quiet`` silences its
+progress.
 
 Every user error becomes one line on stderr (``pyspam <command>: <message>``) and exit status 2,
 with no traceback and nothing overwritten; a run that fails on its way (a LAMMPS error) exits 1 with
@@ -15,11 +20,70 @@ from .cli_args import check_resume_alone, integer, number
 from .errors import LammpsError, ParameterError, PyspamError
 
 
+#: what ``--help`` of each command ends with: commands a user can paste (the parsers' ``prog``)
+EXAMPLES = {
+    "pyspam": ["pyspam expand                          # the paper's run on embedded defaults",
+               "pyspam expand --help                   # every option of a command",
+               "pyspam --version"],
+    "pyspam expand": [
+        "pyspam expand                                   # N = 4096, LAMMPS, to t = 2 tau",
+        "pyspam expand --side 32 --out runs/small        # a quick N = 1024 run",
+        "pyspam expand --engine numpy --integrator rk4   # the reference engine, RK4",
+        "pyspam expand --cell hex --energy 2             # hexagonal cell, a hotter gas",
+        "pyspam expand --np 2 --side 128                 # two MPI ranks",
+        "pyspam expand --resume runs/expand-L64-001      # continue an interrupted run"],
+    "pyspam analyze": [
+        "pyspam analyze runs/expand-L64-001/trajectory.lammpstrj --out again.h5",
+        "pyspam analyze my.lammpstrj --h 4 --dt 0.01 --grid off --out my.h5",
+        "pyspam analyze my.lammpstrj --out my.h5 --backend multiprocessing --workers 2"],
+    "pyspam validate": [
+        "pyspam validate                       # N = 256, about a minute",
+        "pyspam validate --side 24 --out runs/val24"],
+    "pyspam bench": [
+        "pyspam bench stability --quick --out runs/stability",
+        "pyspam bench accuracy --quick --out runs/accuracy"],
+    "pyspam bench stability": [
+        "pyspam bench stability --quick --out runs/stability   # about 10 s",
+        "pyspam bench stability --out runs/stability-full"],
+    "pyspam bench accuracy": [
+        "pyspam bench accuracy --quick --out runs/accuracy      # under two minutes",
+        "pyspam bench accuracy --out docs/accuracy --force"],
+    "pyspam shear": [
+        "pyspam shear --rate 0.1                     # Table I's first row, 400 time units",
+        "pyspam shear --rate 0.05 --time 100 --side 16 --out runs/eta",
+        "pyspam shear --table --rates 0.1 0.05       # several rates, a Table I",
+        "pyspam shear --resume runs/shear-eps0.1-001"],
+}
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (``error: ...``, exit status 2)."""
+    """argparse with one-line errors (``error: ...``, exit status 2) and a help that ends with
+    examples (:data:`EXAMPLES`, by ``prog``)."""
 
     def error(self, message):
         self.exit(2, f"{self.prog}: {message}\n")
+
+    def format_help(self) -> str:
+        text = super().format_help()
+        examples = EXAMPLES.get(self.prog)
+        if examples:
+            text += "\nexamples:\n" + "".join(f"  {line}\n" for line in examples)
+        return text
+
+
+class _Version(argparse.Action):
+    """``--version``: pyspam's version and that of the LAMMPS library it drives."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help="print the versions of pyspam and LAMMPS and exit"):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from . import __version__
+        from .lammps_session import lammps_version
+
+        print(f"pyspam {__version__}\nLAMMPS {lammps_version()}")  # stdout, as argparse's own
+        parser.exit(0)
 
 
 def _grid(text: str):
@@ -27,8 +91,12 @@ def _grid(text: str):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="pyspam", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = _Parser(prog="pyspam", description="pyspam: the smooth-particle / molecular-dynamics "
+                "confined free expansion of Hoover and Posch, run by LAMMPS, analysed by "
+                "MDAnalysis.")
+    p.add_argument("--version", action=_Version)
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser,
+                           metavar="command", title="commands")
 
     e = sub.add_parser("expand", help="run the confined free expansion (LAMMPS) and analyse it",
                        description="Confined free expansion of Hoover and Posch (Secs. III-IV): "
@@ -103,6 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("--out", default=None, metavar="DIR",
                      help="run directory (default: a new runs/validate-L<side>-NNN)")
     val.add_argument("--force", action="store_true", help="overwrite a previous validation")
+    val.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     b = sub.add_parser("bench", help="studies of accuracy and stability",
                        description="Work-precision and stability studies.")
     bsub = b.add_subparsers(dest="study", required=True, parser_class=_Parser)
@@ -111,6 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "table (stability.csv, stability.md); exit status 1 if any behaves wrongly.")
     bs.add_argument("--quick", action="store_true", help="small versions (about 10 s)")
     bs.add_argument("--out", required=True, metavar="DIR", help="directory for the report")
+    bs.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     from .accuracy_report import add_accuracy_parser
     from .shear_cli import add_shear_parser
 
@@ -136,6 +206,13 @@ def _flag(name: str, options: set[str]) -> str:
     return f"--{flag}" if flag in options else name
 
 
+def _progress_lines(args):
+    """Progress as lines on stderr, or nothing with ``--quiet``."""
+    if getattr(args, "quiet", False):
+        return lambda msg: None
+    return lambda msg: print(msg, file=sys.stderr, flush=True)
+
+
 def _run(args, command_line: str, argv) -> int:
     from .kernels import check_positive
     from .runs import analyze, error_report, expand, resume, summary_table
@@ -152,8 +229,7 @@ def _run(args, command_line: str, argv) -> int:
     if args.command == "bench" and args.study == "stability":
         from .extremes import format_markdown, run_stability
 
-        rows = run_stability(args.out, quick=args.quick,
-                             progress=lambda msg: print(msg, file=sys.stderr))
+        rows = run_stability(args.out, quick=args.quick, progress=_progress_lines(args))
         print(format_markdown(rows), end="")
         wrong = [r for r in rows if not r.ok]
         print(f"{len(rows) - len(wrong)} of {len(rows)} behaved as promised; report in {args.out}")
@@ -162,7 +238,7 @@ def _run(args, command_line: str, argv) -> int:
         from .validate import format_table, validate
 
         checks, run_dir = validate(args.side, args.out, force=args.force,
-                                   progress=lambda msg: print(msg, file=sys.stderr))
+                                   progress=_progress_lines(args))
         print(format_table(checks))
         failed = [c for c in checks if c.passed is False]
         print(f"{len(checks) - len(failed)} of {len(checks)} checks passed or informed, "
@@ -200,6 +276,9 @@ def _run(args, command_line: str, argv) -> int:
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
+    if not argv:  # ``pyspam`` alone: what it can do
+        print(parser.format_help(), end="")
+        return 0
     args = parser.parse_args(argv)
     prog = f"pyspam {args.command}"
     command_line = shlex.join(["pyspam", *argv])

@@ -1,0 +1,58 @@
+"""The command line's habits: ``pyspam`` alone lists the commands, ``--version`` names pyspam's and
+LAMMPS's versions, every command's ``--help`` ends with examples that parse, ``--quiet`` exists
+everywhere a command reports progress."""
+
+import shlex
+
+import pytest
+
+from helpers import run_main
+from pyspam import __version__, cli
+from pyspam.lammps_session import lammps_version
+
+COMMANDS = ["expand", "analyze", "validate", "shear", "bench stability", "bench accuracy"]
+
+
+def test_pyspam_alone_lists_its_commands(capsys):
+    code, out, err = run_main([], capsys)
+    assert code == 0 and err == ""
+    for name in ("expand", "analyze", "validate", "bench", "shear"):
+        assert f"\n    {name} " in out
+    assert "examples:" in out
+
+
+def test_version_names_pyspam_and_lammps(capsys):
+    code, out, _ = run_main(["--version"], capsys)
+    assert code == 0
+    assert out.splitlines() == [f"pyspam {__version__}", f"LAMMPS {lammps_version()}"]
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_every_command_has_help_with_examples_and_quiet(command, capsys):
+    code, out, _ = run_main([*command.split(), "--help"], capsys)
+    assert code == 0
+    assert "--quiet" in out
+    examples = out.split("\nexamples:\n", 1)[1].splitlines()
+    assert examples
+    for line in examples:
+        argv = shlex.split(line, comments=True)
+        assert argv[:1 + len(command.split())] == ["pyspam", *command.split()], line
+        args = cli.build_parser().parse_args(argv[1:])  # every example parses
+        assert args.command == command.split()[0]
+
+
+def test_help_examples_exist_for_every_parser():
+    """No command without examples: every prog the parser builds is a key of EXAMPLES."""
+    import argparse
+
+    progs = []
+
+    def walk(parser):
+        progs.append(parser.prog)
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub in action.choices.values():
+                    walk(sub)
+
+    walk(cli.build_parser())
+    assert set(progs) == set(cli.EXAMPLES)
