@@ -37,7 +37,7 @@ EXAMPLES = {
         "pyspam analyze my.lammpstrj --h 4 --dt 0.01 --grid off --out my.h5",
         "pyspam analyze my.lammpstrj --out my.h5 --backend multiprocessing --workers 2"],
     "pyspam validate": [
-        "pyspam validate                       # N = 256, about a minute",
+        "pyspam validate                       # N = 256, a few seconds (7 s here)",
         "pyspam validate --side 24 --out runs/val24"],
     "pyspam bench": [
         "pyspam bench stability --quick --out runs/stability",
