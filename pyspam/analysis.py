@@ -46,12 +46,22 @@ from .kernels import Lucy
 #: per-frame quantities written as the ``series`` group of results.h5 (an interface: keep names)
 #: the analysis, and the field sums of :mod:`pyspam.fields` that callers import from here
 __all__ = ["SERIES", "PER_FRAME", "BACKENDS", "SPAMAnalysis", "analyze_universe", "open_dump",
-           "frame_quantities", "grid_entropy", "default_eos", "check_box", "check_tilt",
+           "frame_quantities", "grid_entropy", "entropies_defined", "default_eos", "check_box", "check_tilt",
            "grid_fields", "grid_fields_numpy", "grid_shape", "hex_as_rectangle", "particle_fields",
            "particle_fields_pairs", "particle_pairs", "wrap"]
 
 SERIES = ("step", "time", "t_over_tau", "S_lab", "S_lag", "S_grid", "S_gibbs", "E_total",
           "E_internal", "K_lab", "K_comoving", "pairs_per_particle", "energy_error")
+
+
+def entropies_defined(eos: EquationOfState, dim: int = 2) -> bool:
+    """Whether the entropies S = mean ln[(e + comoving kinetic energy per mass) / rho] (and the
+    grid and Gibbs forms) are those of the fluid: only if ``eos`` is the monatomic ideal gas's
+    isentrope in ``dim`` dimensions, gamma = 1 + 2/dim (the paper's gas in 2D). For another
+    barotropic gas the particles carry no thermodynamic temperature of that form; the analysis
+    then reports the energies only (internal, comoving, lab; the heat is the fall of the internal
+    energy)."""
+    return eos.ideal_gas_dim == dim
 
 
 def default_eos(m: float = 1.0, eos: EquationOfState | None = None) -> EquationOfState:
@@ -88,7 +98,10 @@ def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, eos: EquationOfSta
         Particle mass.
     eos : EquationOfState, optional
         Gives ``e_i = e(rho_i)`` (``energy_per_mass``); default the paper's gas
-        P = (D^2/2m) rho^2 with D = 1 (:func:`default_eos`).
+        P = (D^2/2m) rho^2 with D = 1 (:func:`default_eos`). The entropies are those of the 2D
+        monatomic ideal gas, whose isentrope is gamma = 2: for any other equation of state
+        (:func:`entropies_defined` false) they are NaN, and the energies (internal, comoving,
+        lab) are what the frame gives.
     grid_spacing : float or None
         Spacing of the grid for S_grid; ``None`` leaves S_grid as NaN.
     tilt : float
@@ -116,6 +129,10 @@ def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, eos: EquationOfSta
     out["E_total"] = out["E_internal"] + K_lab
     with np.errstate(divide="ignore"):
         out["S_gibbs"] = float(np.log(box[0] * box[1] / n * K_lab / n))
+    if not entropies_defined(eos):  # not the 2D ideal gas: no entropy formula holds
+        for key in ("S_lab", "S_lag", "S_gibbs", "S_grid"):
+            out[key] = math.nan
+        return out
     if grid_spacing is None:
         out["S_grid"] = math.nan
     elif tilt:  # the grid of the rectangle holding the cell twice: the same entropy per particle

@@ -30,6 +30,7 @@ EXAMPLES = {
         "pyspam expand --side 32 --out runs/small        # a quick N = 1024 run",
         "pyspam expand --engine numpy --integrator rk4   # the reference engine, RK4",
         "pyspam expand --cell hex --energy 2             # hexagonal cell, a hotter gas",
+        "pyspam expand --eos polytrope --gamma 1.4       # another gas, as EAM in LAMMPS",
         "pyspam expand --np 2 --side 128                 # two MPI ranks",
         "pyspam expand --resume runs/expand-L64-001      # continue an interrupted run"],
     "pyspam analyze": [
@@ -116,14 +117,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lammps (pair potential, default) or numpy (the SPAM form, reference engine)")
     e.add_argument("--integrator", default="verlet", metavar="verlet|rk4",
                    help="velocity Verlet (default; the only one LAMMPS offers here) or rk4 (numpy)")
-    e.add_argument("--pair", default="table", metavar="table|lepton",
-                   help="how LAMMPS evaluates the Lucy potential: table (default) or lepton (exact)")
+    e.add_argument("--pair", default=None, metavar="table|lepton|eam",
+                   help="how LAMMPS evaluates the forces: table (default for the paper's gas), "
+                   "lepton (exact Lucy) or eam (embedded-atom table; the default, and the only "
+                   "choice, for any other --eos)")
+    e.add_argument("--eos", default="ideal", metavar="ideal|polytrope|isothermal",
+                   help="equation of state, sound speed 1 at rho0: ideal (default: the paper's "
+                   "P = rho^2/2), polytrope P = K rho^gamma (with --gamma), isothermal P = rho")
+    e.add_argument("--gamma", type=number, default=None, metavar="G",
+                   help="the exponent of --eos polytrope (> 1)")
     e.add_argument("--cell", default="square", metavar="square|hex",
                    help="periodic cell: square (default) or hex, a 60-degree rhombus whose images "
                    "form a hexagonal lattice (paper Sec. IV)")
-    e.add_argument("--energy", type=number, default=0.5,
-                   help="total energy per particle, self terms included (default 0.5 = rho0 D^2/2; "
-                   "larger makes a hot gas)")
+    e.add_argument("--energy", type=number, default=None,
+                   help="total energy per particle, self terms included (default m u(rho0), the "
+                   "gas at rest: 0.5 = rho0 D^2/2 for the paper's; larger makes a hot gas)")
     e.add_argument("--reversal", type=integer, default=0, metavar="K",
                    help="also check time reversal: K steps out, velocities reversed, K back "
                    "(the paper's accuracy check; reported beside the energy error)")
@@ -251,7 +259,8 @@ def _run(args, command_line: str, argv) -> int:
     elif args.command == "expand":
         scene = FreeExpansion(side=args.side, h=args.h, dt=args.dt, t_end=args.t_end,
                               frames=args.frames, seed=args.seed, grid=args.grid,
-                              energy=args.energy, cell=args.cell)
+                              energy=args.energy, cell=args.cell, eos_name=args.eos,
+                              gamma=args.gamma)
         report = expand(scene, args.out, engine=args.engine, integrator=args.integrator,
                         pair=args.pair, reversal=args.reversal, nprocs=args.nprocs,
                         threads=args.threads, balance=args.balance,
@@ -268,7 +277,7 @@ def _run(args, command_line: str, argv) -> int:
                          verbose=not args.quiet, command_line=command_line,
                          backend=args.backend, workers=args.workers)
         print(f"results: {report.results_file}  (N = {report.attrs['N']})")
-    print(summary_table(report.series))
+    print(summary_table(report.series, n=int(report.attrs["N"])))
     print(error_report(report.attrs))
     return 0
 

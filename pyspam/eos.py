@@ -35,7 +35,7 @@ import numpy as np
 
 from .kernels import check_positive
 
-__all__ = ["EquationOfState", "IsomorphicIdealGas", "Polytrope"]
+__all__ = ["EquationOfState", "IsomorphicIdealGas", "Polytrope", "EOS_NAMES", "make_eos"]
 
 
 class EquationOfState:
@@ -91,6 +91,30 @@ class EquationOfState:
         """
         raise NotImplementedError
 
+    def sound_speed(self, rho):
+        """Sound speed :math:`c = \\sqrt{dP/d\\rho}`, shape of ``rho``."""
+        raise NotImplementedError
+
+    def internal_energy(self, rho, m: float = 1.0) -> float:
+        """Total internal energy :math:`m \\sum_i e(\\rho_i)` of particles of mass ``m``."""
+        return float(m) * float(np.sum(self.energy_per_mass(rho)))
+
+    @property
+    def ideal_gas_dim(self) -> int | None:
+        """The dimension d in which this is the isentrope of the monatomic ideal gas
+        (:math:`\\gamma = 1 + 2/d`), or None. Only then is the particles' ideal-gas entropy
+        :math:`\\ln[(e + \\text{comoving kinetic energy}) / \\rho]` (in d dimensions, with the
+        exponent d/2 on the energy) the entropy of the fluid the equation of state describes."""
+        gamma = getattr(self, "gamma", None)
+        for d in (1, 2, 3):
+            if gamma is not None and abs(gamma - (1.0 + 2.0 / d)) < 1e-12:
+                return d
+        return None
+
+    def describe(self) -> str:
+        """One line: the law and its constants."""
+        return repr(self)
+
 
 @dataclass(frozen=True)
 class Polytrope(EquationOfState):
@@ -135,6 +159,16 @@ class Polytrope(EquationOfState):
         if self.gamma == 1.0:
             return self.K * np.log(rho)
         return self.K * rho ** (self.gamma - 1.0) / (self.gamma - 1.0)
+
+    def sound_speed(self, rho):
+        """:math:`\\sqrt{\\gamma K \\rho^{\\gamma - 1}}`, shape of ``rho``."""
+        rho = np.asarray(rho, dtype=np.float64)
+        return np.sqrt(self.gamma * self.K * rho ** (self.gamma - 1.0))
+
+    def describe(self) -> str:
+        if self.gamma == 1.0:
+            return f"isothermal P = {self.K:.6g} rho"
+        return f"polytrope P = {self.K:.6g} rho^{self.gamma:.6g}"
 
 
 @dataclass(frozen=True)
@@ -183,6 +217,59 @@ class IsomorphicIdealGas(EquationOfState):
         rho = np.asarray(rho, dtype=np.float64)
         return self.K * rho
 
+    def sound_speed(self, rho):
+        """:math:`D \\sqrt{\\rho/m}` (c^2 = dP/drho = D^2 rho/m), shape of ``rho``."""
+        rho = np.asarray(rho, dtype=np.float64)
+        return self.D * np.sqrt(rho / self.m)
+
+    def internal_energy(self, rho, m: float = 1.0) -> float:
+        """:math:`(D^2/2) \\sum_i \\rho_i` (the pair-potential energy plus the self terms); ``m``
+        is this gas's own (it enters through ``K``)."""
+        return 0.5 * self.D**2 * float(np.sum(rho))
+
+    def describe(self) -> str:
+        return f"the paper's gas P = (D^2/2m) rho^2, D = {self.D:.6g}, m = {self.m:.6g}"
+
     def as_polytrope(self) -> Polytrope:
         """The same equation of state as a :class:`Polytrope` (K = D^2/2m, gamma = 2)."""
         return Polytrope(K=self.K, gamma=2.0)
+
+
+#: the equations of state a scene can be given by name (``--eos NAME``)
+EOS_NAMES = ("ideal", "polytrope", "isothermal")
+
+
+def make_eos(name: str = "ideal", *, dim: int = 2, gamma: float | None = None, c0: float = 1.0,
+             rho0: float = 1.0, m: float = 1.0, D: float = 1.0) -> EquationOfState:
+    """An equation of state by name, with sound speed ``c0`` at density ``rho0``.
+
+    ``"ideal"``
+        The monatomic ideal gas's isentrope in ``dim`` dimensions, gamma = 1 + 2/dim. In 2D this
+        is the paper's gas :class:`IsomorphicIdealGas` (Sec. II), whose SPAM forces are a pair
+        potential (``c0`` is then D sqrt(rho0/m) and cannot be chosen apart from D).
+    ``"polytrope"``
+        :math:`P = K \\rho^\\gamma` with ``gamma`` > 1 (required), K = c0^2 / (gamma rho0^(gamma-1)).
+    ``"isothermal"``
+        :math:`P = c_0^2 \\rho` (gamma = 1).
+    """
+    from .errors import ParameterError
+
+    if not isinstance(name, str) or name not in EOS_NAMES:
+        raise ParameterError("eos", f"one of {', '.join(EOS_NAMES)}", name)
+    if name != "polytrope" and gamma is not None:
+        raise ParameterError("gamma", f"left out with --eos {name} (it sets its own)", gamma)
+    c0 = check_positive("c0", c0)
+    rho0 = check_positive("rho0", rho0)
+    if name == "ideal":
+        if dim == 2:
+            return IsomorphicIdealGas(D=D, m=m)
+        g = 1.0 + 2.0 / dim
+        return Polytrope(K=c0 * c0 / (g * rho0 ** (g - 1.0)), gamma=g)
+    if name == "isothermal":
+        return Polytrope(K=c0 * c0, gamma=1.0)
+    if gamma is None:
+        raise ParameterError("gamma", "given with --eos polytrope (a number > 1)", gamma)
+    g = check_positive("gamma", gamma)
+    if not g > 1.0:
+        raise ParameterError("gamma", "> 1 (--eos isothermal is gamma = 1)", gamma)
+    return Polytrope(K=c0 * c0 / (g * rho0 ** (g - 1.0)), gamma=g)

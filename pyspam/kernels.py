@@ -44,6 +44,11 @@ def check_positive(name: str, value: float) -> float:
     return _check_number(name, value, "a finite number > 0", lambda x: x > 0.0)
 
 
+def check_finite(name: str, value: float) -> float:
+    """Return ``value`` as a float if it is a finite number, else raise :class:`ParameterError`."""
+    return _check_number(name, value, "a finite number", lambda x: True)
+
+
 def check_nonnegative(name: str, value: float) -> float:
     """Return ``value`` as a float if it is finite and >= 0, else raise :class:`ParameterError`."""
     return _check_number(name, value, "a finite number >= 0", lambda x: x >= 0.0)

@@ -42,7 +42,7 @@ from .lammps_session import (BALANCE, BALANCE_EVERY, BALANCE_THRESHOLD, DATA_FIL
                              lammps_version, load_lammps, mpi_world, omp_commands, reopen_dump,
                              setup_commands, write_data_file)
 from .results import write_json_atomic, write_npz_atomic
-from .pair_spec import LeptonSpec, TableSpec
+from .pair_spec import EamSpec, LeptonSpec, TableSpec
 
 #: the runs here, and the session layer's names that callers have always imported from here
 __all__ = ["LammpsRecord", "run_free_expansion", "lammps_forces", "sample_trajectory",
@@ -107,13 +107,13 @@ class _FrameActions(ChunkActions):
     (a restart file and ``checkpoint.json`` with the thermo so far) and progress; the energy
     guard (``lammps_inputs/guard.in``) from the first frame on, its reference the energy there."""
 
-    def __init__(self, s, run_dir, rec, *, e0, e_self, m, threshold, dump_every, frames, tilt,
-                 rank0, first, extra, progress, explain, unstable):
-        self.s, self.run_dir, self.rec = s, run_dir, rec
+    def __init__(self, s, run_dir, rec, *, pair, e0, e_self, m, threshold, dump_every, frames,
+                 tilt, rank0, first, extra, progress, explain, unstable, stopped):
+        self.s, self.run_dir, self.rec, self.pair = s, run_dir, rec, pair
         self.e0, self.e_self, self.m, self.threshold = e0, e_self, m, threshold
         self.dump_every, self.frames, self.tilt = dump_every, frames, tilt
         self.rank0, self.first, self.extra, self.progress = rank0, first, extra, progress
-        self.explain, self.unstable = explain, unstable
+        self.explain, self.unstable, self.stopped = explain, unstable, stopped
         self.guarded = False
 
     def before_run(self, loop, k, end):
@@ -126,6 +126,10 @@ class _FrameActions(ChunkActions):
     def failure(self, loop, step, end):
         if step != end and loop.stop_requested():
             return None  # the signal's stop: the loop raises Interrupted
+        if step > 0:  # the pair's own guard (an EAM table's density range), checked every step
+            tripped = self.pair.tripped(self.s.lmp)
+            if tripped is not None:
+                return self.stopped(step, tripped)
         if self.guarded and (step != end or self.s.lmp.extract_variable("unstable") > 0.5):
             # fix halt stopped the run, or the chunk ended on the step it would have
             drift = self.s.lmp.extract_variable("e_drift")
@@ -163,7 +167,7 @@ class _FrameActions(ChunkActions):
             self.progress(frame + 1, self.frames)
 
 
-def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | LeptonSpec, dt: float,
+def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | LeptonSpec | EamSpec, dt: float,
                        dump_every: int, frames: int, skin: float = 1.0, progress=None,
                        energy_threshold: float | None = None, rho_max: float = 1.0,
                        v_max: float | None = None, resume: bool = False,
@@ -185,9 +189,9 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
         Initial positions and velocities (lattice spacings, per time unit m/(D rho0)).
     box_lo, box_hi : array_like, shape (2,)
         Periodic box bounds.
-    pair : TableSpec or LeptonSpec
-        The pair specification: how LAMMPS evaluates the pair potential (kernel, m, D; for a
-        table its style and size).
+    pair : TableSpec, LeptonSpec or EamSpec
+        The pair specification: how LAMMPS evaluates the SPAM forces (a pair table or Lepton for
+        the paper's gas, an embedded-atom table for any equation of state).
     dt : float
         Time step.
     dump_every, frames : int
@@ -230,8 +234,8 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
     h = pair.kernel.h
     threshold = ENERGY_THRESHOLD if energy_threshold is None else energy_threshold
     if v_max is None:
-        v_max = max(float(np.max(np.hypot(v[:, 0], v[:, 1]))), math.sqrt(2.0) * pair.D)
-    e_self = 0.5 * n * pair.m * pair.D**2 * pair.kernel.w0
+        v_max = max(float(np.max(np.hypot(v[:, 0], v[:, 1]))), math.sqrt(2.0) * pair.c0)
+    e_self = pair.self_energy(n)
     t0 = time.perf_counter()
     ckpt_file = run_dir / CHECKPOINT_FILE
     rank0 = mpi_world()[0] == 0  # under MPI, rank 0 alone touches the files
@@ -274,12 +278,15 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
                     s.set_positions(z["x"])
             terr = pair.measured_error(run_dir) if rank0 else {}
             frame_actions = _FrameActions(
-                s, run_dir, rec, e0=ckpt["e0"] if ckpt else None, e_self=e_self, m=pair.m,
+                s, run_dir, rec, pair=pair, e0=ckpt["e0"] if ckpt else None, e_self=e_self,
+                m=pair.m,
                 threshold=threshold, dump_every=dump_every, frames=frames, tilt=tilt,
                 rank0=rank0, first=first, extra=extra, progress=progress,
                 explain=lambda exc: _explain(exc, dt, h, rho_max, v_max),
                 unstable=lambda step, what: InstabilityError(instability_message(
-                    step, step * dt, what, dt, h, rho_max, v_max), step))
+                    step, step * dt, what, dt, h, rho_max, v_max), step),
+                stopped=lambda step, what: InstabilityError(
+                    f"the run stopped at step {step} (t = {step * dt:g}): {what}", step))
             with ChunkLoop(s, done=ckpt["checkpoint_step"] if ckpt else 0, wall=wall_md,
                            stop=stop, collective=collective) as loop:
                 loop.run([(frame, frame * dump_every) for frame in range(first, frames)],

@@ -279,6 +279,14 @@ class LammpsSession:
         data = np.array(self.lmp.numpy.extract_atom(name)[:n, :ncols], dtype=np.float64)
         return data[np.argsort(ids)]
 
+    def per_atom_compute(self, compute_id: str) -> np.ndarray:
+        """A per-atom vector compute (``compute ID all pe/atom``, ...) after a run, ordered by
+        id, float64 copy (serial runs)."""
+        n = self.lmp.extract_setting("nlocal")
+        ids = np.array(self.lmp.numpy.extract_atom("id")[:n], dtype=np.int64)
+        data = np.array(self.lmp.numpy.extract_compute(compute_id, 1, 1)[:n], dtype=np.float64)
+        return data[np.argsort(ids)]
+
     def set_positions(self, x_by_id: np.ndarray) -> None:
         """Overwrite the atoms' x and y with ``x_by_id`` (N, 2), rows in id order (a collective
         under MPI). A resumed triclinic run needs it: ``read_restart`` maps positions to box

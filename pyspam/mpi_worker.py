@@ -96,16 +96,24 @@ def check_mpi(nprocs: int) -> None:
 
 
 def _spec_to_json(spec) -> dict:
-    fields = {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec) if f.name != "kernel"}
-    return {"class": type(spec).__name__, "h": spec.kernel.h, **fields}
+    fields = {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec)
+              if f.name not in ("kernel", "eos")}
+    out = {"class": type(spec).__name__, "h": spec.kernel.h, **fields}
+    if hasattr(spec, "eos"):  # an EAM spec: its equation of state by class and fields
+        out["eos"] = {"class": type(spec.eos).__name__, **dataclasses.asdict(spec.eos)}
+    return out
 
 
 def _spec_from_json(data: dict):
+    from . import eos as eos_module
     from .kernels import Lucy
-    from .pair_spec import LeptonSpec, TableSpec
+    from .pair_spec import EamSpec, LeptonSpec, TableSpec
 
     data = dict(data)
-    cls = {"TableSpec": TableSpec, "LeptonSpec": LeptonSpec}[data.pop("class")]
+    cls = {"TableSpec": TableSpec, "LeptonSpec": LeptonSpec, "EamSpec": EamSpec}[data.pop("class")]
+    if "eos" in data:
+        law = dict(data.pop("eos"))
+        data["eos"] = getattr(eos_module, law.pop("class"))(**law)
     return cls(Lucy(data.pop("h")), **data)
 
 

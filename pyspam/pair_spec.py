@@ -1,8 +1,10 @@
-"""Pair-specification layer: how LAMMPS evaluates the isomorphic pair potential phi = m D^2 w.
+"""Pair-specification layer: how LAMMPS evaluates the SPAM forces.
 
-:class:`TableSpec` is a ``pair_style table`` (the default), :class:`LeptonSpec` the exact formula
-through ``pair_style lepton``. Both fill a pair template in ``lammps_inputs/`` and report their
-measured error.
+For the paper's gas the forces are the pair potential phi = m D^2 w: :class:`TableSpec` is a
+``pair_style table`` (the default), :class:`LeptonSpec` the exact formula through ``pair_style
+lepton``. Any other barotropic P(rho) is an embedded-atom system, :class:`EamSpec` (``pair_style
+eam/alloy`` with a table pyspam writes). Each fills a pair template in ``lammps_inputs/`` and
+reports its measured error.
 
 Paper Sec. II: SPAM with P = (D^2/2m) rho^2 is molecular dynamics with the pair potential
 :math:`\\phi(r) = m D^2 w(r)` (Lucy's w, :mod:`pyspam.kernels`). LAMMPS tabulates it.
@@ -83,6 +85,19 @@ class TableSpec:
         return float(self.energy(0.0))
 
     @property
+    def c0(self) -> float:
+        """Sound speed at rho0 = 1: D sqrt(rho0/m) (rho0 and m are 1 in pyspam's units)."""
+        return self.D
+
+    def self_energy(self, n: int) -> float:
+        """The SPAM self terms N m D^2 w(0)/2, which a pair potential leaves out of LAMMPS's pe."""
+        return 0.5 * n * self.m * self.D**2 * self.kernel.w0
+
+    def tripped(self, lmp) -> str | None:
+        """A pair table has no guard of its own (its range is all r < h)."""
+        return None
+
+    @property
     def name(self) -> str:
         """Method name: force form, style and size, e.g. ``table-linear-20000``."""
         return f"table-{self.style}-{self.n}"
@@ -135,6 +150,10 @@ class LeptonSpec:
     pair_style = "lepton (exact Lucy)"
     template = "pair_lepton"
 
+    c0 = TableSpec.c0
+    self_energy = TableSpec.self_energy
+    tripped = TableSpec.tripped
+
     def template_values(self) -> dict:
         return {"h": self.kernel.h, "amplitude": self.m * self.D**2 * self.kernel.w0}
 
@@ -174,3 +193,174 @@ def table_error(spec: TableSpec, pair_write_file) -> dict:
         "table_error_r_max": float(r.max()),
         "table_error_points": int(r.size),
     }
+
+
+EAM_FILE = "spam.eam.alloy"
+EAM_CHECK_DIR = "eam_check"
+EAM_CHECK_FILE = "eam_check.json"
+EAM_ELEMENT = "SP"  # the setfl element name (any word)
+#: total SPAM density covered by the embedding table, in rho0: the run stops before leaving it
+EAM_RHO_MAX = 4.0
+EAM_POINTS = 2001
+
+
+@dataclass(frozen=True)
+class EamSpec:
+    """SPAM with a barotropic equation of state as LAMMPS's embedded-atom method (issue 14).
+
+    Smooth particles with any P(rho) are exactly an embedded-atom system: density function
+    f(r) = m w(r), no pair term, and embedding energy F(rho_bar) = m u(rho_bar + m w(0)), with
+    u(rho) = int P/rho^2 d rho the specific internal energy (:meth:`EquationOfState.energy_per_mass
+    <pyspam.eos.EquationOfState.energy_per_mass>`) and rho_bar = sum_{j != i} m w(r_ij) LAMMPS's
+    host density, which leaves out the self term. Then F'(rho_bar_i) = m P_i / rho_i^2 and the EAM
+    force on i, -sum_j [F'(rho_bar_i) + F'(rho_bar_j)] f'(r_ij) r_ij / r_ij, is the SPAM force of
+    paper Sec. II term by term; LAMMPS's pe is sum_i m u(rho_i), the whole SPAM internal energy
+    (self terms included). For the paper's gas F is linear and this is the pair potential again.
+
+    The table (``setfl``, ``pair_style eam/alloy``) has ``n_r`` points of f on [0, h] and ``n_rho``
+    of F on rho_bar in [0, rho_max - m w(0)]. Above its last density LAMMPS would hold F' fixed and
+    extrapolate F linearly (a different equation of state, with one warning on energy steps only),
+    so the template's guard stops the run at the first step any particle's density passes
+    ``rho_max``: it watches the largest per-atom energy, m u(rho), which grows with rho.
+
+    The error is measured from LAMMPS itself (:meth:`check`): forces and per-atom energies of
+    random gases at densities across the table, against the numpy engine's exact SPAM sums.
+    """
+
+    kernel: Lucy
+    eos: object
+    m: float = 1.0
+    n_r: int = EAM_POINTS
+    n_rho: int = EAM_POINTS
+    rho_max: float = EAM_RHO_MAX
+
+    name_prefix = "eam"
+    pair_style = "eam/alloy"
+    template = "pair_eam"
+
+    def __post_init__(self):
+        from .kernels import check_positive
+
+        for field_name in ("n_r", "n_rho"):
+            value = getattr(self, field_name)
+            if not isinstance(value, (int, np.integer)) or not 5 <= value <= 1_000_000:
+                raise ParameterError(f"EAM table size {field_name}", "an integer in [5, 1000000]",
+                                     value)
+        rho_max = check_positive("rho_max", self.rho_max)
+        if not rho_max > self.m * self.kernel.w0:
+            raise ParameterError("rho_max", f"above the self density m w(0) = "
+                                 f"{self.m * self.kernel.w0:.4g}", self.rho_max)
+
+    @property
+    def name(self) -> str:
+        """Method name, e.g. ``eam-2001``."""
+        return f"eam-{self.n_r}"
+
+    @property
+    def c0(self) -> float:
+        """Sound speed at rho0 = 1."""
+        return float(self.eos.sound_speed(1.0))
+
+    def self_energy(self, n: int) -> float:
+        """Zero: the embedding energy already holds the self terms."""
+        return 0.0
+
+    @property
+    def w_self(self) -> float:
+        return self.m * self.kernel.w0
+
+    def embedding(self, rho_bar):
+        """F(rho_bar) = m u(rho_bar + m w(0))."""
+        return self.m * self.eos.energy_per_mass(np.asarray(rho_bar, float) + self.w_self)
+
+    @property
+    def pe_limit(self) -> float:
+        """The largest per-atom energy inside the table, m u(rho_max)."""
+        return float(self.m * self.eos.energy_per_mass(self.rho_max))
+
+    def template_values(self) -> dict:
+        return {"eam_file": EAM_FILE, "element": EAM_ELEMENT, "pe_limit": self.pe_limit}
+
+    def tripped(self, lmp) -> str | None:
+        """The density guard's verdict after a run that stopped early (or None)."""
+        if lmp.extract_variable("eam_dense") > 0.5:
+            return (f"a particle's density passed the EAM table's largest, rho = {self.rho_max:g} "
+                    "(beyond it LAMMPS would silently change the equation of state)")
+        return None
+
+    def prepare(self, run_dir) -> None:
+        """Write the setfl table into ``run_dir``."""
+        self.write(Path(run_dir) / EAM_FILE)
+
+    def write(self, path) -> None:
+        """The ``setfl`` file: 3 comment lines, elements, grid line, element line (the mass), F on
+        the rho_bar grid, f on the r grid, then r phi = 0 for the one pair, at full precision."""
+        h = self.kernel.h
+        dr = h / (self.n_r - 1)
+        rho_bar_max = self.rho_max - self.w_self
+        drho = rho_bar_max / (self.n_rho - 1)
+        f = self.m * self.kernel.w(np.arange(self.n_r) * dr)
+        emb = self.embedding(np.arange(self.n_rho) * drho)
+        law = self.eos.describe() if hasattr(self.eos, "describe") else repr(self.eos)
+        with open(path, "w") as fh:
+            fh.write(f"pyspam SPAM as EAM: f = m w(r), F = m u(rho_bar + m w(0)), no pair term\n"
+                     f"Lucy h = {h!r}, m = {self.m!r}; {law}\n"
+                     f"rho_bar from 0 to {rho_bar_max!r} (total density {self.rho_max!r})\n")
+            fh.write(f"1 {EAM_ELEMENT}\n")
+            fh.write(f"{self.n_rho} {drho:.17g} {self.n_r} {dr:.17g} {h:.17g}\n")
+            fh.write(f"1 {self.m:.17g} 0 none\n")
+            for values in (emb, f, np.zeros(self.n_r)):
+                np.savetxt(fh, values.reshape(-1, 1), fmt="%.17g")
+
+    def check(self, run_dir, dim: int = 2, seed: int = 7) -> dict:
+        """Measure the table's error from LAMMPS: random uniform gases at five densities from
+        0.2 rho0 to 0.9 rho_max in a periodic box 2.2 h wide, LAMMPS's EAM forces and per-atom
+        energies against the numpy engine's exact SPAM forces and m u(rho_i); written to
+        ``run_dir/eam_check.json`` and returned.
+
+        ``table_force_error`` is max |F_lammps - F| over the largest |F| of the same gas,
+        ``table_energy_error`` max |e_lammps - m u(rho_i)| over m c0^2; the densities probed and
+        the number of atoms are kept with them."""
+        import json
+
+        from .lammps_session import LammpsSession, setup_commands
+        from .spam import spam_accelerations
+
+        if dim != 2:
+            raise ParameterError("dim", "2 (the numpy engine's SPAM sums are 2D)", dim)
+        work = Path(run_dir) / EAM_CHECK_DIR
+        work.mkdir(parents=True, exist_ok=True)
+        side = 2.2 * self.kernel.h
+        rng = np.random.default_rng(seed)
+        f_err, e_err, probes = 0.0, 0.0, []
+        for rho in np.linspace(0.2, 0.9 * self.rho_max, 5):
+            n = max(2, int(round(rho * side**dim / self.m)))
+            x = rng.uniform(0.0, side, (n, dim))
+            with LammpsSession(work) as s:
+                s.commands(setup_commands(work, x, np.zeros_like(x), np.zeros(dim),
+                                          np.full(dim, side), self))
+                s.commands(["compute check_pe all pe/atom", "thermo_style custom step pe",
+                            "run 0"])
+                f_lmp = s.atoms_by_id("f")
+                e_lmp = s.per_atom_compute("check_pe")
+            a, rho_i = spam_accelerations(x, np.full(dim, side), self.kernel, self.eos, self.m)
+            f_exact = self.m * a
+            f_err = max(f_err, float(np.max(np.abs(f_lmp - f_exact)) / np.max(np.abs(f_exact))))
+            e_exact = self.m * self.eos.energy_per_mass(rho_i)
+            scale = self.m * self.c0**2
+            e_err = max(e_err, float(np.max(np.abs(e_lmp - e_exact))) / scale)
+            probes.append({"rho": float(rho), "n": n, "rho_i_max": float(rho_i.max())})
+        out = {"table_force_error": f_err, "table_energy_error": e_err,
+               "eam_check_densities": [p["rho"] for p in probes],
+               "eam_check_atoms": [p["n"] for p in probes]}
+        (Path(run_dir) / EAM_CHECK_FILE).write_text(json.dumps(out))
+        return out
+
+    def measured_error(self, run_dir) -> dict:
+        """The error :meth:`check` measured for this run (run then, if it has not been yet)."""
+        import json
+
+        path = Path(run_dir) / EAM_CHECK_FILE
+        if path.is_file():
+            return json.loads(path.read_text())
+        return self.check(run_dir)

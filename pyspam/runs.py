@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import platform
 import shlex
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .analysis import SERIES, analyze_universe, open_dump
+from .analysis import SERIES, analyze_universe, entropies_defined, open_dump
 from .errors import LammpsError, OutputExistsError, ParameterError
 from .kernels import Lucy
 from .lammps_engine import DUMP_FILE, INPUT_FILE, LOG_FILE, run_free_expansion
@@ -25,7 +26,7 @@ from .plots import plot_entropy
 from .results import write_json_atomic, write_npz_atomic, write_results
 from .scenes import FreeExpansion, check_int
 from .stability import ENERGY_THRESHOLD
-from .pair_spec import LeptonSpec, TableSpec
+from .pair_spec import EamSpec, LeptonSpec, TableSpec
 from .space import Box
 
 RESULTS_FILE = "results.h5"
@@ -118,23 +119,42 @@ class EngineRecord:
         return (self.E_total - self.E_total[0]) / self.E_total[0]
 
 
-#: how LAMMPS evaluates the pair potential
-PAIRS = ("table", "lepton")
+#: how LAMMPS evaluates the SPAM forces: a pair table or Lepton (the paper's gas only), EAM (any)
+PAIRS = ("table", "lepton", "eam")
 
 
-def check_engine(engine: str, integrator: str, pair: str = "table") -> None:
-    """Refuse an unknown engine, an integrator the engine does not offer, or an unknown pair form
-    (``pair`` is LAMMPS's; the numpy engine always evaluates the exact kernel)."""
+def check_engine(engine: str, integrator: str, pair: str | None = None,
+                 scene: FreeExpansion | None = None) -> str:
+    """Refuse an unknown engine, an integrator the engine does not offer, or a pair form that
+    cannot evaluate the scene's forces; return the pair form LAMMPS uses (``pair`` None: a table
+    for the paper's gas, whose forces are a pair potential, EAM for any other equation of state;
+    the numpy engine always evaluates the exact SPAM sums and takes no ``pair``)."""
     if engine not in ENGINES:
         raise ParameterError("engine", f"one of {', '.join(ENGINES)}", engine)
     if integrator not in ENGINES[engine]:
         raise ParameterError("integrator", f"one the {engine} engine offers: "
                              f"{', '.join(ENGINES[engine])}", integrator)
-    if pair not in PAIRS:
+    if pair is not None and pair not in PAIRS:
         raise ParameterError("pair", f"one of {', '.join(PAIRS)}", pair)
-    if engine != "lammps" and pair != "table":
+    if engine != "lammps" and pair not in (None, "table"):
         raise ParameterError("pair", "left at its default with --engine numpy (the numpy engine "
                              "evaluates the exact kernel)", pair)
+    pair_potential = scene is None or scene.pair_potential
+    if pair is None or engine != "lammps":
+        return "table" if pair_potential else "eam"
+    if pair in ("table", "lepton") and not pair_potential:
+        raise ParameterError("pair", f"eam (or left out) with --eos {scene.eos_name}: only the "
+                             "paper's gas has a pair potential", pair)
+    return pair
+
+
+def pair_spec(scene: FreeExpansion, pair: str):
+    """The pair specification of ``pair`` (:data:`PAIRS`) for the scene."""
+    if pair == "lepton":
+        return LeptonSpec(scene.kernel, m=scene.m, D=scene.D)
+    if pair == "eam":
+        return EamSpec(scene.kernel, scene.eos, m=scene.m)
+    return TableSpec(scene.kernel, m=scene.m, D=scene.D)
 
 
 def check_parallel(engine: str, nprocs=1, threads=1, balance: str | None = None,
@@ -209,12 +229,15 @@ def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress, 
                balance: str = "none") -> EngineRecord:
     """The LAMMPS engine, in-process (``nprocs`` 1, ``threads`` OpenMP threads) or over
     ``nprocs`` MPI ranks (:func:`pyspam.mpi_worker.run_mpi`, the same call on every rank)."""
-    if pair == "lepton":
-        spec = LeptonSpec(scene.kernel, m=scene.m, D=scene.D)
-        extra = {}
-    else:
-        spec = TableSpec(scene.kernel, m=scene.m, D=scene.D)
+    spec = pair_spec(scene, pair)
+    if pair == "table":
         extra = {"table_style": spec.style, "table_n": spec.n, "table_r_inner": spec.r_inner}
+    elif pair == "eam":
+        extra = {"eam_n_r": spec.n_r, "eam_n_rho": spec.n_rho, "eam_rho_max": spec.rho_max}
+        if not resume:  # measured here, in this process, before any MPI rank starts
+            spec.check(run_dir)
+    else:
+        extra = {}
     kwargs = dict(dt=scene.dt, dump_every=scene.dump_every, frames=scene.frames,
                   skin=NEIGHBOUR_SKIN, resume=resume, tilt=float(state.tilt), threads=threads,
                   balance=balance)
@@ -283,7 +306,7 @@ def reversal_error(scene: FreeExpansion, state, engine: str, integrator: str, pa
     from .lammps_engine import sample_trajectory
 
     if engine == "lammps":
-        spec = (LeptonSpec if pair == "lepton" else TableSpec)(scene.kernel, m=scene.m, D=scene.D)
+        spec = pair_spec(scene, pair)
         X, _ = sample_trajectory(workdir, state.x, state.v, state.box_lo, state.box_hi, spec,
                                  dt=scene.dt, every=steps, samples=3, reverse_at=1,
                                  skin=NEIGHBOUR_SKIN)
@@ -321,14 +344,16 @@ def _partial_results(run_dir: Path, scene: FreeExpansion, base_attrs: dict, reas
 
 
 def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator: str = "verlet",
-           pair: str = "table", reversal: int = 0, force: bool = False, verbose: bool = False,
+           pair: str | None = None, reversal: int = 0, force: bool = False, verbose: bool = False,
            command_line: str = "", resume: bool = False, nprocs: int = 1, threads: int = 1,
            balance: str | None = None, oversubscribe: bool = False) -> ExpandReport:
     """Run the free expansion, analyse its dump, write ``results.h5`` and ``entropy.png``.
 
     ``engine`` is ``"lammps"`` (the Lucy pair potential, velocity Verlet) or ``"numpy"`` (the SPAM
     form, ``integrator`` ``"verlet"`` or ``"rk4"``); both write the same dump and results layout.
-    ``pair`` is how LAMMPS evaluates the potential: ``"table"`` (default) or ``"lepton"`` (exact).
+    ``pair`` is how LAMMPS evaluates the forces (:func:`check_engine`): ``"table"`` (the default
+    for the paper's gas), ``"lepton"`` (exact) or ``"eam"`` (the default for any other equation of
+    state).
     ``reversal = K > 0`` adds the time-reversal check over K steps (:func:`reversal_error`).
     Bad parameters and an ``out`` that holds a run are refused before anything is written.
 
@@ -347,7 +372,7 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     from .errors import InstabilityError, Interrupted, PyspamError
     from .interrupt import StopRequest
 
-    check_engine(engine, integrator, pair)
+    pair = check_engine(engine, integrator, pair, scene)
     nprocs, threads, balance = check_parallel(engine, nprocs, threads, balance, oversubscribe)
     parallel = {"nprocs": nprocs, "threads": threads, "balance": balance,
                 "oversubscribe": bool(oversubscribe)}
@@ -419,11 +444,13 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         "md_energy_error_max": float(np.max(np.abs(md.energy_error))),
         "wall_md": md.wall_md, "wall_md_setup": md.wall_setup, "wall_analysis": t2 - t1,
         **extra, "complete": True, "resumed": bool(resume),
+        "entropies": "the 2D ideal gas's" if entropies_defined(scene.eos) else
+        f"none (NaN): {scene.eos.describe()} is not the 2D ideal gas; the energies are the result",
     }
     attrs["wall_total"] = time.perf_counter() - t0
     path = write_results(run_dir / RESULTS_FILE, attrs, series, force=True)
     plot_entropy(series, run_dir / PLOT_FILE,
-                 f"free expansion, N = {scene.n}, h = {scene.h:g}, {md.info['method']}")
+                 f"free expansion, N = {scene.n}, h = {scene.h:g}, {md.info['method']}", n=scene.n)
     return ExpandReport(run_dir, path, attrs, series)
 
 
@@ -477,10 +504,20 @@ def analyze(dump, out, *, h: float = 6.0, dt: float = 0.05, grid: float | None =
     return ExpandReport(None, path, attrs, series)
 
 
-def summary_table(series: dict, rows: int = 11) -> str:
-    """A short text table of t/tau, S_lab, S_lag, S_grid and energy_error (about ``rows`` rows)."""
-    n = len(series["t_over_tau"])
-    idx = sorted(set(np.linspace(0, n - 1, min(rows, n)).round().astype(int).tolist()))
+def summary_table(series: dict, rows: int = 11, n: int = 1) -> str:
+    """A short text table of t/tau, S_lab, S_lag, S_grid and energy_error (about ``rows`` rows);
+    for a gas without those entropies, its energies per particle (``n`` particles) instead."""
+    count = len(series["t_over_tau"])
+    idx = sorted(set(np.linspace(0, count - 1, min(rows, count)).round().astype(int).tolist()))
+    if all(math.isnan(s) for s in series["S_lag"]):
+        lines = [f"{'t/tau':>8} {'E_int/N':>10} {'K_com/N':>10} {'K_dir/N':>10} "
+                 f"{'energy_error':>13}"]
+        for k in idx:
+            k_com = series["K_comoving"][k]
+            lines.append(f"{series['t_over_tau'][k]:8.3f} {series['E_internal'][k] / n:10.5f} "
+                         f"{k_com / n:10.5f} {(series['K_lab'][k] - k_com) / n:10.5f} "
+                         f"{series['energy_error'][k]:13.3e}")
+        return "\n".join(lines)
     lines = [f"{'t/tau':>8} {'S_lab':>10} {'S_lag':>10} {'S_grid':>10} {'energy_error':>13}"]
     for k in idx:
         lines.append(f"{series['t_over_tau'][k]:8.3f} {series['S_lab'][k]:10.5f} "
@@ -494,7 +531,7 @@ def error_report(attrs: dict) -> str:
     parts = [f"energy error {attrs['energy_error_max']:.1e} (analysis of the float32 dump)"]
     if "md_energy_error_max" in attrs:
         parts.append(f"{attrs['md_energy_error_max']:.1e} ({attrs.get('engine', 'engine')} float64)")
-    if attrs.get("pair_style", "").startswith("table"):
+    if attrs.get("pair_style", "").startswith(("table", "eam")):
         parts.append(f"table error {attrs['table_force_error']:.1e} force, "
                      f"{attrs['table_energy_error']:.1e} energy")
     elif "pair_style" in attrs:

@@ -15,8 +15,8 @@ import numpy as np
 
 from .fields import particle_fields
 from .errors import ParameterError
-from .eos import IsomorphicIdealGas
-from .kernels import Lucy, check_positive
+from .eos import EquationOfState, IsomorphicIdealGas, make_eos
+from .kernels import Lucy, check_finite, check_positive
 
 MAX_SIDE = 1024
 CELLS = ("square", "hex")
@@ -118,14 +118,21 @@ class FreeExpansion(ReducedScene):
         Seed of the random velocities (>= 0).
     grid : float or None
         Grid spacing for S_grid (> 0, at most the box side), or None for no grid.
-    energy : float
-        Total energy per particle, E/N (> 0), in m D^2 rho0; default rho0 D^2/2, the paper's.
-        Larger values make a hot gas (interpenetrating collisions).
+    energy : float, optional
+        Total energy per particle, E/N, in m c0^2 (SPAM self terms included); default m u(rho0),
+        the energy of the gas at rest at rho0 (rho0 D^2/2 for the paper's gas, Sec. III). Larger
+        values make a hot gas (interpenetrating collisions).
     cell : {"square", "hex"}
         The periodic cell. ``"hex"`` (paper Sec. IV: "hexagonal periodic boundaries"): a 60-degree
         rhombic cell, whose images form a hexagonal lattice, of side s = 2 L a with the gas on a
         triangular lattice of spacing a = sqrt(2/sqrt(3)) (density rho0) filling the central
         rhombus of side L a: N = L^2, the same fourfold expansion.
+    eos_name : {"ideal", "polytrope", "isothermal"}
+        The equation of state (:func:`pyspam.eos.make_eos`, sound speed c0 = 1 at rho0):
+        ``"ideal"`` (default) is the paper's gas P = (D^2/2m) rho^2, the only one whose SPAM forces
+        are a pair potential; any other runs in LAMMPS as an embedded-atom system.
+    gamma : float, optional
+        The exponent of ``eos_name="polytrope"`` (> 1).
     """
 
     side: int = 64
@@ -135,8 +142,10 @@ class FreeExpansion(ReducedScene):
     frames: int = 41
     seed: int = 1
     grid: float | None = 1.0
-    energy: float = 0.5
+    energy: float | None = None
     cell: str = "square"
+    eos_name: str = "ideal"
+    gamma: float | None = None
     m: float = 1.0
     D: float = 1.0
     rho0: float = 1.0
@@ -146,8 +155,14 @@ class FreeExpansion(ReducedScene):
         set_("side", check_int("side", self.side, 1, MAX_SIDE))
         if self.cell not in CELLS:
             raise ParameterError("cell", f"one of {', '.join(CELLS)}", self.cell)
-        for name in ("h", "dt", "t_end", "energy"):
+        for name in ("h", "dt", "t_end"):
             set_(name, check_positive(name.replace("_", "-"), getattr(self, name)))
+        self._check_units()
+        eos = self.eos  # validates eos_name and gamma
+        if self.energy is None:  # the gas at rest at rho0
+            set_("energy", self.m * float(eos.energy_per_mass(self.rho0)))
+        else:
+            set_("energy", check_finite("energy", self.energy))
         set_("frames", check_int("frames", self.frames, 2))
         set_("seed", check_int("seed", self.seed, 0))
         if self.cell_side <= 2 * self.h:
@@ -162,15 +177,25 @@ class FreeExpansion(ReducedScene):
                 raise ParameterError("grid", f"a spacing in (0, {self.cell_side:g}] (the cell side) "
                                      "or off", self.grid)
             set_("grid", g)
-        self._check_units()
         if self.dump_every < 1:
             raise ParameterError("frames", f"at most {self.total_steps_requested + 1} for "
                                  f"t-end = {self.t_end:g} tau at dt = {self.dt:g}", self.frames)
 
     @property
+    def eos(self) -> EquationOfState:
+        """The equation of state (:func:`pyspam.eos.make_eos`), sound speed 1 at rho0."""
+        return make_eos(self.eos_name, dim=2, gamma=self.gamma, rho0=self.rho0, m=self.m, D=self.D)
+
+    @property
+    def pair_potential(self) -> bool:
+        """Whether the SPAM forces are a pair potential (the paper's gas): LAMMPS then runs a pair
+        table, otherwise an embedded-atom table."""
+        return isinstance(self.eos, IsomorphicIdealGas)
+
+    @property
     def c0(self) -> float:
-        """Sound speed c0 = D sqrt(rho0/m) (c^2 = dP/drho = D^2 rho/m)."""
-        return self.D * math.sqrt(self.rho0 / self.m)
+        """Sound speed at rho0, c0 = sqrt(dP/drho) (D sqrt(rho0/m) = 1 for the paper's gas)."""
+        return float(self.eos.sound_speed(self.rho0))
 
     @property
     def spacing(self) -> float:
@@ -236,7 +261,7 @@ class FreeExpansion(ReducedScene):
         x = self.lattice()
         rho = particle_fields(x - self.box_lo, np.zeros_like(x), self.box_extent, self.kernel,
                               self.m, self.tilt)["rho"]
-        e_internal = 0.5 * self.D**2 * float(np.sum(rho))
+        e_internal = self.eos.internal_energy(rho, self.m)
         k_target = self.n * self.energy - e_internal
         if k_target <= 0.0:
             raise ParameterError("energy", f"above the lattice's internal energy per particle, "
@@ -247,7 +272,7 @@ class FreeExpansion(ReducedScene):
     def arguments(self) -> dict:
         """The constructor arguments (enough to rebuild the scene: :meth:`from_arguments`)."""
         return {k: getattr(self, k) for k in ("side", "h", "dt", "t_end", "frames", "seed",
-                                              "grid", "energy", "cell")}
+                                              "grid", "energy", "cell", "eos_name", "gamma")}
 
     @classmethod
     def from_arguments(cls, args: dict) -> "FreeExpansion":
@@ -259,6 +284,8 @@ class FreeExpansion(ReducedScene):
                 "cell_side": self.cell_side, "side": self.side, "N": self.n, "h": self.h,
                 "dt": self.dt, "t_end_tau": self.t_end, "t_end": self.steps * self.dt,
                 "frames": self.frames, "seed": self.seed, "energy_per_particle": self.energy,
+                "eos": self.eos_name, "eos_law": self.eos.describe(),
+                "eos_gamma": float(getattr(self.eos, "gamma", math.nan)),
                 "grid_spacing": "off" if self.grid is None else self.grid,
                 "m": self.m, "D": self.D, "rho0": self.rho0, "c0": self.c0, "tau": self.tau,
                 "steps": self.steps, "dump_every": self.dump_every}

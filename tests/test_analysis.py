@@ -331,21 +331,26 @@ def test_fast_reader_reads_what_the_stock_reader_reads(tmp_path, small_expansion
 
 
 def test_the_analysis_takes_an_equation_of_state():
-    """e_i = e(rho_i) comes from the EOS object: on a uniform lattice at rest with the polytrope
-    P = K rho^3 (e = K rho^2 / 2), E_internal = N K rho^2 / 2 and S_lab = S_lag = ln(K rho / 2),
-    with rho from the density sum itself (closed forms, not the code's own e); the paper's gas
-    given explicitly gives the default's numbers bit for bit."""
+    """e_i = e(rho_i) comes from the EOS object: on a uniform lattice at rest with the 2D ideal
+    gas's isentrope at another constant, P = K rho^2 (e = K rho), E_internal = N K rho and
+    S_lab = S_lag = ln K (S_grid = rho ln K per area); with the polytrope P = K rho^3 (not the 2D
+    ideal gas) E_internal = N K rho^2 / 2 and no entropy (NaN), with rho from the density sum
+    itself (closed forms, not the code's own e); the paper's gas given explicitly gives the
+    default's numbers bit for bit."""
     from pyspam.eos import IsomorphicIdealGas, Polytrope
 
     x, k = lattice(16), Lucy(6.0)
     v = np.zeros_like(x)
     rho = particle_fields(x, v, [16, 16], k)["rho"][0]
-    poly = Polytrope(K=0.7, gamma=3.0)
-    q = frame_quantities(x, v, [16, 16], k, eos=poly, grid_spacing=1.0)
+    q = frame_quantities(x, v, [16, 16], k, eos=Polytrope(K=0.7, gamma=2.0), grid_spacing=1.0)
+    assert q["E_internal"] == pytest.approx(len(x) * 0.7 * rho, rel=1e-12)
+    assert q["S_lab"] == pytest.approx(math.log(0.7), abs=1e-12)
+    assert q["S_lag"] == pytest.approx(math.log(0.7), abs=1e-12)
+    assert q["S_grid"] == pytest.approx(rho * math.log(0.7), rel=1e-10)
+    q = frame_quantities(x, v, [16, 16], k, eos=Polytrope(K=0.7, gamma=3.0), grid_spacing=1.0)
     assert q["E_internal"] == pytest.approx(len(x) * 0.7 * rho**2 / 2, rel=1e-12)
-    assert q["S_lab"] == pytest.approx(math.log(0.7 * rho / 2), abs=1e-12)
-    assert q["S_lag"] == pytest.approx(math.log(0.7 * rho / 2), abs=1e-12)
-    assert q["S_grid"] == pytest.approx(rho * math.log(0.7 * rho / 2), rel=1e-10)
+    for key in ("S_lab", "S_lag", "S_grid", "S_gibbs"):
+        assert math.isnan(q[key]), key
     default = frame_quantities(x, v, [16, 16], k, grid_spacing=1.0)
     explicit = frame_quantities(x, v, [16, 16], k, eos=IsomorphicIdealGas(D=1.0), grid_spacing=1.0)
     assert default == explicit
