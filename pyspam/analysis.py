@@ -46,7 +46,8 @@ from .kernels import Lucy
 #: per-frame quantities written as the ``series`` group of results.h5 (an interface: keep names)
 #: the analysis, and the field sums of :mod:`pyspam.fields` that callers import from here
 __all__ = ["SERIES", "PER_FRAME", "BACKENDS", "SPAMAnalysis", "analyze_universe", "open_dump",
-           "frame_quantities", "grid_entropy", "entropies_defined", "default_eos", "check_box", "check_tilt",
+           "frame_quantities", "grid_entropy", "entropies_defined", "default_eos", "check_box",
+           "check_tilt",
            "grid_fields", "grid_fields_numpy", "grid_shape", "hex_as_rectangle", "particle_fields",
            "particle_fields_pairs", "particle_pairs", "wrap"]
 
@@ -107,20 +108,27 @@ def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, eos: EquationOfSta
     tilt : float
         xy tilt of a 60-degree hexagonal cell (then ``box`` is its ``(lx, ly)``), 0 otherwise.
     """
-    x = np.asarray(x, dtype=np.float64)[:, :2]
-    v = np.asarray(v, dtype=np.float64)[:, :2]
-    box = np.asarray(box, dtype=np.float64)[:2]
+    dim = getattr(kernel, "dim", 2)
+    x = np.asarray(x, dtype=np.float64)[:, :dim]
+    v = np.asarray(v, dtype=np.float64)[:, :dim]
+    box = np.asarray(box, dtype=np.float64)[:dim]
     n = len(x)
     eos = default_eos(m, eos)
-    tilt = check_tilt(box, tilt)
+    tilt = check_tilt(box, tilt) if dim == 2 else 0.0
     f = particle_fields(x, v, box, kernel, m, tilt)
     rho = f["rho"]
     e = eos.energy_per_mass(rho)
     var = np.maximum(f["v2_mean"] - np.einsum("ij,ij->i", f["v_mean"], f["v_mean"]), 0.0)
     K_lab = 0.5 * m * float(np.sum(f["v2"]))
+    if dim == 2:  # ln[(e + kinetic)^(d/2) / rho], d = 2
+        s_lab = float(np.mean(np.log((e + 0.5 * f["v2"]) / rho)))
+        s_lag = float(np.mean(np.log((e + 0.5 * var) / rho)))
+    else:
+        s_lab = float(np.mean(0.5 * dim * np.log(e + 0.5 * f["v2"]) - np.log(rho)))
+        s_lag = float(np.mean(0.5 * dim * np.log(e + 0.5 * var) - np.log(rho)))
     out = {
-        "S_lab": float(np.mean(np.log((e + 0.5 * f["v2"]) / rho))),
-        "S_lag": float(np.mean(np.log((e + 0.5 * var) / rho))),
+        "S_lab": s_lab,
+        "S_lag": s_lag,
         "E_internal": float(m * np.sum(e)),
         "K_lab": K_lab,
         "K_comoving": 0.5 * m * float(np.sum(var)),
@@ -128,12 +136,17 @@ def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, eos: EquationOfSta
     }
     out["E_total"] = out["E_internal"] + K_lab
     with np.errstate(divide="ignore"):
-        out["S_gibbs"] = float(np.log(box[0] * box[1] / n * K_lab / n))
-    if not entropies_defined(eos):  # not the 2D ideal gas: no entropy formula holds
+        if dim == 2:
+            out["S_gibbs"] = float(np.log(box[0] * box[1] / n * K_lab / n))
+        else:  # ln[(V/N) (K/N)^(d/2)]
+            out["S_gibbs"] = float(np.log(np.prod(box) / n) + 0.5 * dim * np.log(K_lab / n))
+    if not entropies_defined(eos, dim):  # not the ideal gas: no entropy formula holds
         for key in ("S_lab", "S_lag", "S_gibbs", "S_grid"):
             out[key] = math.nan
         return out
-    if grid_spacing is None:
+    if grid_spacing is None or dim != 2:  # the grid sums are 2D
+        out["S_grid"] = math.nan
+    elif grid_spacing is None:
         out["S_grid"] = math.nan
     elif tilt:  # the grid of the rectangle holding the cell twice: the same entropy per particle
         x2, rect = hex_as_rectangle(x, box, tilt)
@@ -191,9 +204,9 @@ class SPAMAnalysis(AnalysisBase):
     def __init__(self, atomgroup, kernel: Lucy, m: float = 1.0, eos: EquationOfState | None = None,
                  grid_spacing: float | None = 1.0, tau: float | None = None, **kwargs):
         super().__init__(atomgroup.universe.trajectory, **kwargs)
-        if getattr(kernel, "dim", 2) != 2:
-            raise ParameterError("kernel", "a 2D kernel (the analysis is of 2D frames)",
-                                 getattr(kernel, "dim", None))
+        if getattr(kernel, "dim", 2) not in (2, 3):
+            raise ParameterError("kernel", "a 2D or 3D kernel (the analysis is of 2D or 3D "
+                                 "frames)", getattr(kernel, "dim", None))
         self._ag = atomgroup
         self.kernel, self.m, self.eos = kernel, m, default_eos(m, eos)
         self.grid_spacing, self.tau = grid_spacing, tau
@@ -207,13 +220,15 @@ class SPAMAnalysis(AnalysisBase):
         if not ts.has_velocities:
             raise DumpError(f"dump: frame {ts.frame} has no velocities (the analysis needs vx, vy)")
         x, v = self._ag.positions, self._ag.velocities
-        if not (np.all(np.isfinite(x[:, :2])) and np.all(np.isfinite(v[:, :2]))):
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
             raise DumpError(f"dump: frame {ts.frame} (step {ts.data.get('step', '?')}) has "
                             "non-finite positions or velocities")
-        a, b, _, _, _, gamma = (float(d) for d in ts.dimensions)
+        a, b, c, _, _, gamma = (float(d) for d in ts.dimensions)
         g = math.radians(gamma)
         box = (a, b) if gamma == 90.0 else (a, b * math.sin(g))
         tilt = 0.0 if gamma == 90.0 else b * math.cos(g)
+        if self.kernel.dim == 3:
+            box = (a, b, c)
         q = frame_quantities(x, v, box, self.kernel, self.m, self.eos, self.grid_spacing, tilt)
         row = self._frame_index
         for k, val in q.items():

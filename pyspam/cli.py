@@ -31,6 +31,7 @@ EXAMPLES = {
         "pyspam expand --engine numpy --integrator rk4   # the reference engine, RK4",
         "pyspam expand --cell hex --energy 2             # hexagonal cell, a hotter gas",
         "pyspam expand --eos polytrope --gamma 1.4       # another gas, as EAM in LAMMPS",
+        "pyspam expand --dim 3 --side 12 --h 4           # the 3D ideal gas, N = 1728",
         "pyspam expand --np 2 --side 128                 # two MPI ranks",
         "pyspam expand --resume runs/expand-L64-001      # continue an interrupted run"],
     "pyspam analyze": [
@@ -114,7 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--grid", type=_grid, default=1.0, metavar="SPACING|off",
                    help="grid spacing for S_grid, or off (default 1)")
     e.add_argument("--engine", default="lammps", metavar="lammps|numpy",
-                   help="lammps (pair potential, default) or numpy (the SPAM form, reference engine)")
+                   help="lammps (default) or numpy (the SPAM form, the reference engine)")
     e.add_argument("--integrator", default="verlet", metavar="verlet|rk4",
                    help="velocity Verlet (default; the only one LAMMPS offers here) or rk4 (numpy)")
     e.add_argument("--pair", default=None, metavar="table|lepton|eam",
@@ -126,6 +127,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "P = rho^2/2), polytrope P = K rho^gamma (with --gamma), isothermal P = rho")
     e.add_argument("--gamma", type=number, default=None, metavar="G",
                    help="the exponent of --eos polytrope (> 1)")
+    e.add_argument("--dim", type=integer, default=2, metavar="2|3",
+                   help="dimension (default 2); 3 runs an L^3 cube in a (2L)^3 box, the ideal gas "
+                   "P ~ rho^(5/3) by default (embedded-atom in LAMMPS)")
     e.add_argument("--cell", default="square", metavar="square|hex",
                    help="periodic cell: square (default) or hex, a 60-degree rhombus whose images "
                    "form a hexagonal lattice (paper Sec. IV)")
@@ -260,7 +264,7 @@ def _run(args, command_line: str, argv) -> int:
         scene = FreeExpansion(side=args.side, h=args.h, dt=args.dt, t_end=args.t_end,
                               frames=args.frames, seed=args.seed, grid=args.grid,
                               energy=args.energy, cell=args.cell, eos_name=args.eos,
-                              gamma=args.gamma)
+                              gamma=args.gamma, dim=args.dim)
         report = expand(scene, args.out, engine=args.engine, integrator=args.integrator,
                         pair=args.pair, reversal=args.reversal, nprocs=args.nprocs,
                         threads=args.threads, balance=args.balance,

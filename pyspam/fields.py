@@ -37,11 +37,12 @@ def wrap(x, box):
     return Box(box).wrap(x)
 
 
-def check_box(box, h: float) -> np.ndarray:
-    """Return ``box`` as float64 (2,) if both sides exceed ``2h``, else raise ParameterError."""
-    box = np.asarray(box, dtype=np.float64)[:2]
-    if not np.all(np.isfinite(box)) or np.any(box <= 2.0 * h):
-        raise ParameterError("box", f"wider than 2h = {2 * h:g} in x and y", tuple(box.tolist()))
+def check_box(box, h: float, dim: int = 2) -> np.ndarray:
+    """Return ``box`` as float64 (dim,) if every side exceeds ``2h``, else raise ParameterError."""
+    box = np.asarray(box, dtype=np.float64)[:dim]
+    if box.size != dim or not np.all(np.isfinite(box)) or np.any(box <= 2.0 * h):
+        where = "x and y" if dim == 2 else "every direction"
+        raise ParameterError("box", f"wider than 2h = {2 * h:g} in {where}", tuple(box.tolist()))
     return box
 
 
@@ -50,15 +51,15 @@ def particle_pairs(x, box, cutoff: float):
 
     Parameters
     ----------
-    x : ndarray, shape (N, 2)
+    x : ndarray, shape (N, d)
         Positions in ``[0, box)``.
-    box : ndarray, shape (2,)
+    box : ndarray, shape (d,)
         Box sides, each wider than ``2 * cutoff``.
 
     Returns
     -------
     i, j : ndarray of int, shape (M,)
-    dx : ndarray, shape (M, 2)
+    dx : ndarray, shape (M, d)
         ``x_i - x_j``, minimum image.
     r : ndarray, shape (M,)
     """
@@ -145,6 +146,8 @@ def particle_fields(x, v, box, kernel: Lucy, m: float = 1.0, tilt: float = 0.0):
         ``rho`` (N,), ``v_mean`` (N, 2) = <v>_i, ``v2_mean`` (N,) = <v^2>_i, ``n_pairs`` (pairs with
         r < h).
     """
+    if getattr(kernel, "dim", 2) != 2:  # the compiled sums are 2D: the pair-list sums
+        return particle_fields_pairs(x, v, box, kernel, m, tilt)
     tilt = check_tilt(box, tilt)
     if tilt:
         return _hex_fields(particle_fields, x, v, box, kernel, m, tilt)
@@ -171,12 +174,13 @@ def _hex_fields(fields, x, v, box, kernel: Lucy, m: float, tilt: float):
 def particle_fields_pairs(x, v, box, kernel: Lucy, m: float = 1.0, tilt: float = 0.0):
     """:func:`particle_fields` from an explicit pair list (scipy's cKDTree) and numpy sums: the
     reference for the compiled version (about 10x slower on a dense frame)."""
-    tilt = check_tilt(box, tilt)
+    dim = getattr(kernel, "dim", 2)
+    tilt = check_tilt(box, tilt) if dim == 2 else float(tilt)
     if tilt:
         return _hex_fields(particle_fields_pairs, x, v, box, kernel, m, tilt)
-    box = check_box(box, kernel.h)
-    x = wrap(x, box)
-    v = np.asarray(v, dtype=np.float64)[:, :2]
+    box = check_box(box, kernel.h, dim)
+    x = wrap(np.asarray(x, dtype=np.float64)[:, :dim], box)
+    v = np.asarray(v, dtype=np.float64)[:, :dim]
     n = len(x)
     i, j, _, r = particle_pairs(x, box, kernel.h)
     w = kernel.w(r)
@@ -189,8 +193,8 @@ def particle_fields_pairs(x, v, box, kernel: Lucy, m: float = 1.0, tilt: float =
     ones = np.ones(n)
     rho = m * pair_sum(ones, ones)
     v2 = np.einsum("ij,ij->i", v, v)
-    v_mean = np.empty((n, 2))
-    for c in range(2):
+    v_mean = np.empty((n, dim))
+    for c in range(dim):
         v_mean[:, c] = m * pair_sum(v[:, c], v[:, c]) / rho
     v2_mean = m * pair_sum(v2, v2) / rho
     return {"rho": rho, "v_mean": v_mean, "v2_mean": v2_mean, "v2": v2,

@@ -234,7 +234,8 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
     h = pair.kernel.h
     threshold = ENERGY_THRESHOLD if energy_threshold is None else energy_threshold
     if v_max is None:
-        v_max = max(float(np.max(np.hypot(v[:, 0], v[:, 1]))), math.sqrt(2.0) * pair.c0)
+        v_max = max(float(np.max(np.sqrt(np.sum(np.square(v), axis=1)))),
+                    math.sqrt(2.0) * pair.c0)
     e_self = pair.self_energy(n)
     t0 = time.perf_counter()
     ckpt_file = run_dir / CHECKPOINT_FILE

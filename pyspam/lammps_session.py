@@ -265,11 +265,14 @@ class LammpsSession:
     def thermo(self, keyword: str) -> float:
         return float(self.lmp.get_thermo(keyword))
 
-    def atoms_by_id(self, name: str, ncols: int = 2) -> np.ndarray:
-        """Per-atom array ``name`` (``"x"``, ``"v"``), local atoms ordered by id, float64 copy.
+    def atoms_by_id(self, name: str, ncols: int | None = None) -> np.ndarray:
+        """Per-atom array ``name`` (``"x"``, ``"v"``), local atoms ordered by id, float64 copy,
+        ``ncols`` columns (default the system's dimension).
 
         Under MPI every atom, gathered from all ranks in id order (a collective: all ranks call it).
         """
+        if ncols is None:
+            ncols = int(self.lmp.extract_setting("dimension"))
         if self.nprocs > 1:
             n = self.lmp.get_natoms()
             data = np.ctypeslib.as_array(self.lmp.gather_atoms(name, 1, 3)).reshape(n, 3)
@@ -303,27 +306,29 @@ def write_data_file(path, x, v, box_lo, box_hi, tilt: float = 0.0) -> None:
 
     Parameters
     ----------
-    x, v : ndarray, shape (N, 2)
+    x, v : ndarray, shape (N, 2) or (N, 3)
         Positions (inside the box) and velocities; atom ids are ``1..N`` in row order.
-    box_lo, box_hi : array_like, shape (2,)
-        Box bounds in x and y (of the untilted box, LAMMPS's convention).
+    box_lo, box_hi : array_like, shape (2,) or (3,)
+        Box bounds (of the untilted box, LAMMPS's convention); a 2D box gets z in [-0.5, 0.5].
     tilt : float
         xy tilt of a triclinic cell (0: orthorhombic).
     """
-    n = len(x)
+    n, dim = np.shape(x)
     ids = np.arange(1, n + 1)
     with open(path, "w") as fh:
         fh.write(f"pyspam initial state\n\n{n} atoms\n1 atom types\n\n")
-        for lo, hi, ax in zip(box_lo, box_hi, "xy"):
+        for lo, hi, ax in zip(box_lo, box_hi, "xyz"):
             fh.write(f"{float(lo):.17g} {float(hi):.17g} {ax}lo {ax}hi\n")
-        fh.write("-0.5 0.5 zlo zhi\n")
+        if dim == 2:
+            fh.write("-0.5 0.5 zlo zhi\n")
         if tilt:
             fh.write(f"{float(tilt):.17g} 0 0 xy xz yz\n")
+        z = [] if dim == 3 else [np.zeros(n)]
         fh.write("\nAtoms # atomic\n\n")
-        np.savetxt(fh, np.column_stack([ids, np.ones(n), x, np.zeros(n)]),
+        np.savetxt(fh, np.column_stack([ids, np.ones(n), x, *z]),
                    fmt=["%d", "%d", "%.17g", "%.17g", "%.17g"])
         fh.write("\nVelocities\n\n")
-        np.savetxt(fh, np.column_stack([ids, v, np.zeros(n)]),
+        np.savetxt(fh, np.column_stack([ids, v, *z]),
                    fmt=["%d", "%.17g", "%.17g", "%.17g"])
 
 
@@ -360,7 +365,7 @@ def setup_commands(run_dir, x, v, box_lo, box_hi, pair: TableSpec | LeptonSpec,
     Path(run_dir).mkdir(parents=True, exist_ok=True)
     write_data_file(Path(run_dir) / DATA_FILE, x, v, box_lo, box_hi, tilt)
     pair.prepare(run_dir)
-    return (fill_template("system", {"data_file": DATA_FILE, "m": pair.m})
+    return (fill_template("system", {"data_file": DATA_FILE, "m": pair.m, "dim": np.shape(x)[1]})
             + fill_template(pair.template, pair.template_values()))
 
 

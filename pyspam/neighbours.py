@@ -22,10 +22,12 @@ from .space import Box, reduce_tilt, shear_stretch
 # validation helpers
 
 
-def as_positions(x, name: str = "x") -> np.ndarray:
+def as_positions(x, name: str = "x", dim: int | None = None) -> np.ndarray:
+    """``x`` as a float64 (N, d) array (d = ``dim``, or 1 to 3), finite, else ParameterError."""
     arr = np.asarray(x, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != 2:
-        raise ParameterError(name, "an array of shape (N, 2)", getattr(x, "shape", x))
+    if arr.ndim != 2 or not (arr.shape[1] == dim if dim else 1 <= arr.shape[1] <= 3):
+        want = f"(N, {dim})" if dim else "(N, d), d = 1, 2 or 3"
+        raise ParameterError(name, f"an array of shape {want}", getattr(x, "shape", x))
     if not np.all(np.isfinite(arr)):
         raise ParameterError(name, "finite", "an array with non-finite entries")
     return arr
@@ -36,11 +38,20 @@ def is_tilted(box) -> bool:
     return isinstance(box, Box) and box.tilt != 0.0
 
 
-def as_box(box) -> np.ndarray:
+def as_box(box, dim: int | None = None) -> np.ndarray:
+    """Box side lengths as a float64 (d,) array (d = ``dim``, or 1 to 3), finite and > 0."""
     arr = np.asarray(box, dtype=np.float64)
-    if arr.shape != (2,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
-        raise ParameterError("box", "two finite side lengths > 0", box)
+    ok = arr.ndim == 1 and (arr.size == dim if dim else 1 <= arr.size <= 3)
+    if not ok or not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
+        what = {1: "one", 2: "two", 3: "three"}.get(dim, "1 to 3")
+        raise ParameterError("box", f"{what} finite side lengths > 0", box)
     return arr
+
+
+def positions_in(x, box, name: str = "x") -> tuple[np.ndarray, np.ndarray]:
+    """``(x, box)`` checked together: positions (N, d) for a box of d sides."""
+    box = as_box(box)
+    return as_positions(x, name, box.size), box
 
 
 def check_box_vs_cutoff(box: np.ndarray, cutoff: float) -> None:
@@ -122,17 +133,26 @@ def minimum_image(dx, box) -> np.ndarray:
     return Box(box).minimum_image(dx)
 
 
-def pair_components(x0, x1, box, i, j):
-    """Minimum-image separation components ``(dx0, dx1)`` (each shape (M,)) and squared distance;
-    ``box`` is the sides (2,) or a :class:`pyspam.space.Box` (a tilted one included)."""
-    dx0 = np.take(x0, i)
-    dx0 -= np.take(x0, j)
-    dx1 = np.take(x1, i)
-    dx1 -= np.take(x1, j)
-    tmp = (box if isinstance(box, Box) else Box(box)).minimum_image_components((dx0, dx1))
-    r2 = np.multiply(dx0, dx0, out=tmp)
-    r2 += dx1 * dx1
-    return dx0, dx1, r2
+def pair_components(cols, box, i, j):
+    """Minimum-image separation components (a list of d arrays of shape (M,)) and the squared
+    distances; ``cols`` the d contiguous position columns, ``box`` the sides (d,) or a
+    :class:`pyspam.space.Box` (a tilted one included)."""
+    comps = []
+    for c in cols:
+        dc = np.take(c, i)
+        dc -= np.take(c, j)
+        comps.append(dc)
+    b = box if isinstance(box, Box) else Box(box)
+    tmp = b.minimum_image_components(comps)
+    r2 = np.multiply(comps[0], comps[0], out=tmp)
+    for dc in comps[1:]:
+        r2 += dc * dc
+    return comps, r2
+
+
+def columns(x) -> list[np.ndarray]:
+    """The contiguous columns of positions ``x`` (N, d): what :func:`pair_components` takes."""
+    return [np.ascontiguousarray(x[:, k]) for k in range(x.shape[1])]
 
 
 def pair_vectors(x, box, i, j):
@@ -154,12 +174,11 @@ def pair_vectors(x, box, i, j):
     r : ndarray, shape (M,)
         ``|dx|``, lattice spacings.
     """
-    x = as_positions(x)
-    box = as_box(box)
+    x, box = positions_in(x, box)
     i = np.asarray(i, dtype=np.intp)
     j = np.asarray(j, dtype=np.intp)
-    dx0, dx1, r2 = pair_components(np.ascontiguousarray(x[:, 0]), np.ascontiguousarray(x[:, 1]), box, i, j)
-    return np.stack((dx0, dx1), axis=1), np.sqrt(r2)
+    comps, r2 = pair_components(columns(x), box, i, j)
+    return np.stack(comps, axis=1), np.sqrt(r2)
 
 
 def _cells_per_side(length: float, rc: float, cap: int) -> int:
@@ -172,23 +191,22 @@ def _cells_per_side(length: float, rc: float, cap: int) -> int:
 def _half_shell_offsets(ncell):
     """Cell offsets covering every pair of neighbouring cells once.
 
-    Returns a list of ``(ox, oy, same)``: offsets reduced modulo the cell counts, one of each
-    ``{s, -s}``; ``same`` is True for self-inverse offsets (``s == -s`` modulo ``ncell``, e.g. the
-    home cell), for which both orders of a pair are generated and only ``a < b`` is kept.
+    Returns a list of ``(offset, same)``: offsets (a tuple, one entry per dimension) reduced
+    modulo the cell counts, one of each ``{s, -s}``; ``same`` is True for self-inverse offsets
+    (``s == -s`` modulo ``ncell``, e.g. the home cell), for which both orders of a pair are
+    generated and only ``a < b`` is kept.
     """
-    nx, ny = int(ncell[0]), int(ncell[1])
-    ux = sorted({o % nx for o in (-1, 0, 1)})
-    uy = sorted({o % ny for o in (-1, 0, 1)})
+    import itertools
+
+    choices = [sorted({o % int(n) for o in (-1, 0, 1)}) for n in ncell]
     chosen = []
     seen = set()
-    for ox in ux:
-        for oy in uy:
-            s = (ox, oy)
-            neg = ((-ox) % nx, (-oy) % ny)
-            if s in seen or neg in seen:
-                continue
-            seen.add(s)
-            chosen.append((ox, oy, s == neg))
+    for s in itertools.product(*choices):
+        neg = tuple((-o) % int(n) for o, n in zip(s, ncell))
+        if s in seen or neg in seen:
+            continue
+        seen.add(s)
+        chosen.append((s, s == neg))
     return chosen
 
 
@@ -227,36 +245,36 @@ def neighbour_pairs(x, box, cutoff, skin=0.0):
     operations. When a side holds fewer than 3 cells, offsets that coincide modulo the number of
     cells are used once, so no pair is counted twice.
     """
-    x = as_positions(x)
-    box = as_box(box)
+    x, box = positions_in(x, box)
     cutoff = check_positive("cutoff", cutoff)
     skin = check_skin(skin)
     check_box_vs_cutoff(box, cutoff)
-    n = x.shape[0]
+    n, dim = x.shape
     empty = np.zeros(0, dtype=np.intp)
     if n < 2:
         return empty, empty.copy()
     rc = cutoff + skin
     rc2 = rc * rc
-    cap = max(1, int(math.isqrt(4 * n)) + 1)
-    ncell = (_cells_per_side(box[0], rc, cap), _cells_per_side(box[1], rc, cap))
-    nx, ny = ncell
+    cap = max(1, int(round(n ** (1.0 / dim) * 2 ** (2.0 / dim))) + 1)  # 2 sqrt(N) + 1 in 2D
+    if dim == 2:
+        cap = max(1, int(math.isqrt(4 * n)) + 1)
+    ncell = tuple(_cells_per_side(box[k], rc, cap) for k in range(dim))
     xw = wrap_positions(x, box)
-    cx = np.minimum((xw[:, 0] * (nx / box[0])).astype(np.intp), nx - 1)
-    cy = np.minimum((xw[:, 1] * (ny / box[1])).astype(np.intp), ny - 1)
-    cid = cx * ny + cy
+    cell = np.stack([np.minimum((xw[:, k] * (ncell[k] / box[k])).astype(np.intp), ncell[k] - 1)
+                     for k in range(dim)])
+    cid = np.ravel_multi_index(tuple(cell), ncell)
     order = np.argsort(cid, kind="stable").astype(np.intp)
-    counts = np.bincount(cid, minlength=nx * ny)
-    starts = np.zeros(nx * ny, dtype=np.intp)
+    counts = np.bincount(cid, minlength=int(np.prod(ncell)))
+    starts = np.zeros(counts.size, dtype=np.intp)
     np.cumsum(counts[:-1], out=starts[1:])
     # iterate over particles in cell order (better locality of the candidate blocks)
     a_all = order
-    cx_s, cy_s = cx[order], cy[order]
-    x0 = np.ascontiguousarray(x[:, 0])
-    x1 = np.ascontiguousarray(x[:, 1])
+    cell_s = cell[:, order]
+    cols = columns(x)
     out_i, out_j = [], []
-    for ox, oy, same in _half_shell_offsets(ncell):
-        ncid = ((cx_s + ox) % nx) * ny + (cy_s + oy) % ny
+    for offset, same in _half_shell_offsets(ncell):
+        ncid = np.ravel_multi_index(tuple((cell_s[k] + offset[k]) % ncell[k]
+                                          for k in range(dim)), ncell)
         cnt = counts[ncid]
         total = int(cnt.sum())
         if total == 0:
@@ -269,7 +287,7 @@ def neighbour_pairs(x, box, cutoff, skin=0.0):
         if same:
             keep = a < b
             a, b = a[keep], b[keep]
-        _, _, r2 = pair_components(x0, x1, box, a, b)
+        _, r2 = pair_components(cols, box, a, b)
         keep = r2 < rc2
         a, b = a[keep], b[keep]
         out_i.append(np.minimum(a, b))
@@ -366,7 +384,7 @@ def needs_rebuild(nbrs: NeighbourList, x) -> bool:
         return True
     d = x - nbrs.x_ref
     d *= d
-    disp2 = d[:, 0] + d[:, 1]
+    disp2 = d[:, 0] + d[:, 1] if d.shape[1] == 2 else d.sum(axis=1)
     half = 0.5 * nbrs.skin
     return bool(disp2.size and disp2.max() > half * half)
 

@@ -384,8 +384,8 @@ def run(
     v0 = as_positions(v0, "v0")
     if v0.shape != x0.shape:
         raise ParameterError("v0", f"an array of the shape of x0 {x0.shape}", v0.shape)
-    lo = (0.0, 0.0)
-    hi = (float(cell.sides[0]), float(cell.sides[1]))
+    lo = (0.0,) * cell.dim
+    hi = tuple(float(L) for L in cell.sides)
     frames, times, internal, kinetic = [], [], [], []
     if start is not None:
         frames, times = list(start["frames"]), list(start["times"])

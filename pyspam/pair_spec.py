@@ -312,9 +312,10 @@ class EamSpec:
             for values in (emb, f, np.zeros(self.n_r)):
                 np.savetxt(fh, values.reshape(-1, 1), fmt="%.17g")
 
-    def check(self, run_dir, dim: int = 2, seed: int = 7) -> dict:
+    def check(self, run_dir, seed: int = 7) -> dict:
         """Measure the table's error from LAMMPS: random uniform gases at five densities from
-        0.2 rho0 to 0.9 rho_max in a periodic box 2.2 h wide, LAMMPS's EAM forces and per-atom
+        0.2 rho0 to 0.75 rho_max (a gas with a particle denser than rho_max is left out: it
+        measures the extrapolation, not the table) in a periodic box 2.2 h wide (2D or 3D, the kernel's dimension), LAMMPS's EAM forces and per-atom
         energies against the numpy engine's exact SPAM forces and m u(rho_i); written to
         ``run_dir/eam_check.json`` and returned.
 
@@ -326,14 +327,13 @@ class EamSpec:
         from .lammps_session import LammpsSession, setup_commands
         from .spam import spam_accelerations
 
-        if dim != 2:
-            raise ParameterError("dim", "2 (the numpy engine's SPAM sums are 2D)", dim)
+        dim = self.kernel.dim
         work = Path(run_dir) / EAM_CHECK_DIR
         work.mkdir(parents=True, exist_ok=True)
         side = 2.2 * self.kernel.h
         rng = np.random.default_rng(seed)
         f_err, e_err, probes = 0.0, 0.0, []
-        for rho in np.linspace(0.2, 0.9 * self.rho_max, 5):
+        for rho in np.linspace(0.2, 0.75 * self.rho_max, 5):
             n = max(2, int(round(rho * side**dim / self.m)))
             x = rng.uniform(0.0, side, (n, dim))
             with LammpsSession(work) as s:
@@ -344,15 +344,21 @@ class EamSpec:
                 f_lmp = s.atoms_by_id("f")
                 e_lmp = s.per_atom_compute("check_pe")
             a, rho_i = spam_accelerations(x, np.full(dim, side), self.kernel, self.eos, self.m)
+            if not rho_i.max() < self.rho_max:  # beyond the table: not a measure of the table
+                continue
             f_exact = self.m * a
             f_err = max(f_err, float(np.max(np.abs(f_lmp - f_exact)) / np.max(np.abs(f_exact))))
             e_exact = self.m * self.eos.energy_per_mass(rho_i)
             scale = self.m * self.c0**2
             e_err = max(e_err, float(np.max(np.abs(e_lmp - e_exact))) / scale)
             probes.append({"rho": float(rho), "n": n, "rho_i_max": float(rho_i.max())})
+        if len(probes) < 2:
+            raise ParameterError("rho_max", "large enough for two probe gases of the table's "
+                                 "check to stay inside it (about 1.5 rho0 or more)", self.rho_max)
         out = {"table_force_error": f_err, "table_energy_error": e_err,
                "eam_check_densities": [p["rho"] for p in probes],
-               "eam_check_atoms": [p["n"] for p in probes]}
+               "eam_check_atoms": [p["n"] for p in probes],
+               "eam_check_rho_i_max": max(p["rho_i_max"] for p in probes)}
         (Path(run_dir) / EAM_CHECK_FILE).write_text(json.dumps(out))
         return out
 

@@ -14,7 +14,7 @@ from matplotlib.figure import Figure  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def plot_entropy(series: dict, path, title: str = "", n: int = 1) -> Path:
+def plot_entropy(series: dict, path, title: str = "", n: int = 1, dim: int = 2) -> Path:
     """S_lab, S_lag and S_grid (per particle, units of k) against t/tau, as the paper's Fig. 3;
     for a gas without those entropies (NaN series), its internal, comoving and directed kinetic
     energies per particle (``n`` particles) instead."""
@@ -41,7 +41,9 @@ def plot_entropy(series: dict, path, title: str = "", n: int = 1) -> Path:
     if not all(math.isnan(s) for s in series["S_grid"]):
         ax.plot(t, series["S_grid"], "o", ms=3, label=r"$S_{\rm grid}$")
     s0 = series["S_lag"][0]
-    ax.axhline(s0 + math.log(4.0), color="0.6", lw=0.8, ls="--", label=r"$S_{\rm Lag}(0) + \ln 4$")
+    grow = 2**dim  # the gas expands into a cell 2^d times its volume
+    ax.axhline(s0 + math.log(grow), color="0.6", lw=0.8, ls="--",
+               label=rf"$S_{{\rm Lag}}(0) + \ln {grow}$")
     ax.set_xlabel(r"$t/\tau$  ($\tau = 2L/c_0$)")
     ax.set_ylabel("entropy per particle / k")
     ax.set_title(title)

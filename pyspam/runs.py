@@ -119,6 +119,9 @@ class EngineRecord:
         return (self.E_total - self.E_total[0]) / self.E_total[0]
 
 
+#: the largest density of a 3D EAM table (rho0 units): the run stops before a particle passes it
+EAM_RHO_MAX_3D = 2.0
+
 #: how LAMMPS evaluates the SPAM forces: a pair table or Lepton (the paper's gas only), EAM (any)
 PAIRS = ("table", "lepton", "eam")
 
@@ -152,8 +155,9 @@ def pair_spec(scene: FreeExpansion, pair: str):
     """The pair specification of ``pair`` (:data:`PAIRS`) for the scene."""
     if pair == "lepton":
         return LeptonSpec(scene.kernel, m=scene.m, D=scene.D)
-    if pair == "eam":
-        return EamSpec(scene.kernel, scene.eos, m=scene.m)
+    if pair == "eam":  # in 3D the table covers 2 rho0, so that its check can probe all of it
+        return EamSpec(scene.kernel, scene.eos, m=scene.m,
+                       **({"rho_max": EAM_RHO_MAX_3D} if scene.dim == 3 else {}))
     return TableSpec(scene.kernel, m=scene.m, D=scene.D)
 
 
@@ -319,7 +323,7 @@ def reversal_error(scene: FreeExpansion, state, engine: str, integrator: str, pa
                                               skin=NEIGHBOUR_SKIN)
         d = X[2] - (state.x - state.box_lo)
     d = Box(state.box, state.tilt).minimum_image(d)
-    return float(np.max(np.hypot(d[:, 0], d[:, 1])))
+    return float(np.max(np.sqrt(np.sum(d * d, axis=1))))
 
 
 def _resume_hint(run_dir: Path) -> str:
@@ -444,13 +448,15 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         "md_energy_error_max": float(np.max(np.abs(md.energy_error))),
         "wall_md": md.wall_md, "wall_md_setup": md.wall_setup, "wall_analysis": t2 - t1,
         **extra, "complete": True, "resumed": bool(resume),
-        "entropies": "the 2D ideal gas's" if entropies_defined(scene.eos) else
-        f"none (NaN): {scene.eos.describe()} is not the 2D ideal gas; the energies are the result",
+        "entropies": f"the {scene.dim}D ideal gas's" if entropies_defined(scene.eos, scene.dim)
+        else f"none (NaN): {scene.eos.describe()} is not the {scene.dim}D ideal gas; the energies "
+        "are the result",
     }
     attrs["wall_total"] = time.perf_counter() - t0
     path = write_results(run_dir / RESULTS_FILE, attrs, series, force=True)
     plot_entropy(series, run_dir / PLOT_FILE,
-                 f"free expansion, N = {scene.n}, h = {scene.h:g}, {md.info['method']}", n=scene.n)
+                 f"free expansion, N = {scene.n}, h = {scene.h:g}, {md.info['method']}", n=scene.n,
+                 dim=scene.dim)
     return ExpandReport(run_dir, path, attrs, series)
 
 

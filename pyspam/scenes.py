@@ -19,6 +19,7 @@ from .eos import EquationOfState, IsomorphicIdealGas, make_eos
 from .kernels import Lucy, check_finite, check_positive
 
 MAX_SIDE = 1024
+MAX_SIDE_3D = 128  # N = 128^3 = 2.1 million, with about 900 neighbours each at h = 6
 CELLS = ("square", "hex")
 
 
@@ -59,11 +60,12 @@ def square_lattice(side: int, spacing: float = 1.0, shift: float = 0.0) -> np.nd
     return np.column_stack([gx.ravel(), gy.ravel()])
 
 
-def thermal_velocities(n: int, seed: int, kinetic: float, m: float = 1.0) -> np.ndarray:
-    """Zero-sum Gaussian velocities (n, 2) from ``seed``, scaled so that their kinetic energy is
+def thermal_velocities(n: int, seed: int, kinetic: float, m: float = 1.0,
+                       dim: int = 2) -> np.ndarray:
+    """Zero-sum Gaussian velocities (n, dim) from ``seed``, scaled so that their kinetic energy is
     exactly ``kinetic`` (> 0): the random start of every scene."""
     rng = np.random.default_rng(seed)
-    v = rng.standard_normal((n, 2))
+    v = rng.standard_normal((n, dim))
     v -= v.mean(axis=0)
     v *= math.sqrt(kinetic / (0.5 * m * np.sum(v * v)))
     return v
@@ -84,7 +86,7 @@ class ReducedScene:
 
     @property
     def n(self) -> int:
-        return self.side**2
+        return self.side ** getattr(self, "dim", 2)
 
     def _check_units(self) -> None:
         if self.m != 1.0 or self.D != 1.0 or self.rho0 != 1.0:
@@ -133,6 +135,11 @@ class FreeExpansion(ReducedScene):
         are a pair potential; any other runs in LAMMPS as an embedded-atom system.
     gamma : float, optional
         The exponent of ``eos_name="polytrope"`` (> 1).
+    dim : {2, 3}
+        Dimension. In 3D (the paper's Sec. IV end: "the three-dimensional analogue"): an L^3
+        simple cubic lattice in the middle of a periodic (2L)^3 box, N = L^3, Lucy's 3D kernel;
+        ``eos_name="ideal"`` is then the monatomic ideal gas P = K rho^(5/3), which runs in
+        LAMMPS as an embedded-atom system. The square cell only.
     """
 
     side: int = 64
@@ -146,15 +153,20 @@ class FreeExpansion(ReducedScene):
     cell: str = "square"
     eos_name: str = "ideal"
     gamma: float | None = None
+    dim: int = 2
     m: float = 1.0
     D: float = 1.0
     rho0: float = 1.0
 
     def __post_init__(self):
         set_ = lambda k, val: object.__setattr__(self, k, val)  # noqa: E731 (frozen dataclass)
-        set_("side", check_int("side", self.side, 1, MAX_SIDE))
+        if self.dim not in (2, 3) or isinstance(self.dim, bool):
+            raise ParameterError("dim", "2 or 3", self.dim)
+        set_("side", check_int("side", self.side, 1, MAX_SIDE if self.dim == 2 else MAX_SIDE_3D))
         if self.cell not in CELLS:
             raise ParameterError("cell", f"one of {', '.join(CELLS)}", self.cell)
+        if self.dim == 3 and self.cell != "square":
+            raise ParameterError("cell", "square in 3D (a cube)", self.cell)
         for name in ("h", "dt", "t_end"):
             set_(name, check_positive(name.replace("_", "-"), getattr(self, name)))
         self._check_units()
@@ -184,7 +196,12 @@ class FreeExpansion(ReducedScene):
     @property
     def eos(self) -> EquationOfState:
         """The equation of state (:func:`pyspam.eos.make_eos`), sound speed 1 at rho0."""
-        return make_eos(self.eos_name, dim=2, gamma=self.gamma, rho0=self.rho0, m=self.m, D=self.D)
+        return make_eos(self.eos_name, dim=self.dim, gamma=self.gamma, rho0=self.rho0, m=self.m,
+                        D=self.D)
+
+    @property
+    def kernel(self) -> Lucy:
+        return Lucy(self.h, self.dim)
 
     @property
     def pair_potential(self) -> bool:
@@ -234,13 +251,17 @@ class FreeExpansion(ReducedScene):
     def box_extent(self) -> np.ndarray:
         """``(lx, ly)``: the square's sides, or the hexagonal cell's base and height."""
         s = self.cell_side
-        return np.array([s, s]) if self.cell == "square" else np.array([s, s * math.sqrt(3) / 2])
+        if self.cell == "square":
+            return np.full(self.dim, s)
+        return np.array([s, s * math.sqrt(3) / 2])
 
     @property
     def box_lo(self) -> np.ndarray:
         """Lower corner (LAMMPS's origin), placing the cell's centre at 0."""
-        lx, ly = self.box_extent
-        return np.array([-(lx + self.tilt) / 2.0, -ly / 2.0])
+        ext = self.box_extent
+        lo = -ext / 2.0
+        lo[0] = -(ext[0] + self.tilt) / 2.0
+        return lo
 
     @property
     def box_hi(self) -> np.ndarray:
@@ -249,6 +270,10 @@ class FreeExpansion(ReducedScene):
     def lattice(self) -> np.ndarray:
         """Initial positions (N, 2), centred on the origin: a square lattice of spacing 1, or a
         triangular one of spacing a in a rhombus (lattice vectors a (1, 0), a (1/2, sqrt(3)/2))."""
+        if self.dim == 3:
+            g = np.arange(self.side) - (self.side - 1) / 2.0
+            gx, gy, gz = np.meshgrid(g, g, g, indexing="ij")
+            return np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()])
         grid = square_lattice(self.side, 1.0, -(self.side - 1) / 2.0)
         if self.cell == "square":
             return grid
@@ -266,13 +291,14 @@ class FreeExpansion(ReducedScene):
         if k_target <= 0.0:
             raise ParameterError("energy", f"above the lattice's internal energy per particle, "
                                  f"{e_internal / self.n:.6g}, for side {self.side}", self.energy)
-        v = thermal_velocities(self.n, self.seed, k_target, self.m)
+        v = thermal_velocities(self.n, self.seed, k_target, self.m, self.dim)
         return InitialState(x=x, v=v, box_lo=self.box_lo, box_hi=self.box_hi, tilt=self.tilt)
 
     def arguments(self) -> dict:
         """The constructor arguments (enough to rebuild the scene: :meth:`from_arguments`)."""
         return {k: getattr(self, k) for k in ("side", "h", "dt", "t_end", "frames", "seed",
-                                              "grid", "energy", "cell", "eos_name", "gamma")}
+                                              "grid", "energy", "cell", "eos_name", "gamma",
+                                              "dim")}
 
     @classmethod
     def from_arguments(cls, args: dict) -> "FreeExpansion":
@@ -280,8 +306,8 @@ class FreeExpansion(ReducedScene):
 
     def parameters(self) -> dict:
         """Every parameter and derived number, for the results file's attributes."""
-        return {"scene": "free_expansion", "cell": self.cell, "box_tilt": self.tilt,
-                "cell_side": self.cell_side, "side": self.side, "N": self.n, "h": self.h,
+        return {"scene": "free_expansion", "dim": self.dim, "cell": self.cell,
+                "box_tilt": self.tilt, "cell_side": self.cell_side, "side": self.side, "N": self.n, "h": self.h,
                 "dt": self.dt, "t_end_tau": self.t_end, "t_end": self.steps * self.dt,
                 "frames": self.frames, "seed": self.seed, "energy_per_particle": self.energy,
                 "eos": self.eos_name, "eos_law": self.eos.describe(),

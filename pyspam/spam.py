@@ -22,7 +22,8 @@ from .kernels import Lucy, check_positive
 from .neighbours import (NeighbourList, as_box, as_pairs, as_positions, build_neighbour_list,
                          check_box_vs_cutoff, check_sheared_box, check_skin, is_tilted,
                          needs_rebuild,
-                         neighbour_pairs, pair_components, sheared_pairs)
+                         neighbour_pairs, pair_components, positions_in, sheared_pairs,
+                         columns)
 from .space import Box
 
 # --------------------------------------------------------------------------------------------------
@@ -55,21 +56,24 @@ def _kernel_terms(kernel, r, want_w: bool = True):
 def _setup(x, box, kernel, m, pairs):
     """Checked inputs; ``box`` is the sides (2,) or a :class:`pyspam.space.Box` (a sheared
     Lees-Edwards box included: the same sums, its own pairs and images)."""
-    x = as_positions(x)
     m = check_positive("m", m)
     radius = check_positive("kernel.radius", kernel.radius)
-    n = x.shape[0]
     if is_tilted(box):
+        x = as_positions(x, dim=2)
         if box.dim != 2:
             raise ParameterError("box", "a 2D box", box.lengths)
         check_sheared_box(box.sides, radius)
         if pairs is None:
             pairs = sheared_pairs(x, box.sides, box.tilt, radius)
     else:
-        box = as_box(box.sides if isinstance(box, Box) else box)
+        x, box = positions_in(x, box.sides if isinstance(box, Box) else box)
         check_box_vs_cutoff(box, radius)
         if pairs is None:
             pairs = neighbour_pairs(x, box, radius, 0.0)
+    if getattr(kernel, "dim", x.shape[1]) != x.shape[1]:
+        raise ParameterError("kernel", f"a {x.shape[1]}D kernel for {x.shape[1]}D positions",
+                             f"{kernel.dim}D")
+    n = x.shape[0]
     i, j = as_pairs(pairs, n)
     return x, box, m, n, i, j
 
@@ -97,7 +101,7 @@ def density(x, box, kernel, m=1.0, pairs=None) -> np.ndarray:
         Mass density, mass per area (paper Sec. II).
     """
     x, box, m, n, i, j = _setup(x, box, kernel, m, pairs)
-    dx0, dx1, r2 = pair_components(np.ascontiguousarray(x[:, 0]), np.ascontiguousarray(x[:, 1]), box, i, j)
+    _, r2 = pair_components(columns(x), box, i, j)
     w, _ = _kernel_terms(kernel, np.sqrt(r2))
     rho = np.bincount(i, weights=w, minlength=n).astype(np.float64, copy=False)  # int if no pairs
     rho += np.bincount(j, weights=w, minlength=n)
@@ -174,7 +178,7 @@ def _spam_sums(x, box, kernel, eos, m, pairs, keep_pairs: bool):
     accelerations ``(d0, d1, a0_ij, a1_ij)`` (for the virial). The operations of the accelerations
     are the same either way (the same bits)."""
     x, box, m, n, i, j = _setup(x, box, kernel, m, pairs)
-    dx0, dx1, r2 = pair_components(np.ascontiguousarray(x[:, 0]), np.ascontiguousarray(x[:, 1]), box, i, j)
+    comps, r2 = pair_components(columns(x), box, i, j)
     w, fr = _kernel_terms(kernel, np.sqrt(r2, out=r2))
     rho = np.bincount(i, weights=w, minlength=n).astype(np.float64, copy=False)  # int if no pairs
     rho += np.bincount(j, weights=w, minlength=n)
@@ -193,15 +197,13 @@ def _spam_sums(x, box, kernel, eos, m, pairs, keep_pairs: bool):
         coef += np.take(A, j)
         coef *= m
         fr *= coef
-    a = np.empty((n, 2))
-    kept = (dx0.copy(), dx1.copy()) if keep_pairs else None
-    dx0 *= fr
-    dx1 *= fr
-    a[:, 0] = np.bincount(i, weights=dx0, minlength=n)
-    a[:, 0] -= np.bincount(j, weights=dx0, minlength=n)
-    a[:, 1] = np.bincount(i, weights=dx1, minlength=n)
-    a[:, 1] -= np.bincount(j, weights=dx1, minlength=n)
-    return a, rho, (kept + (dx0, dx1) if keep_pairs else None)
+    a = np.empty((n, len(comps)))
+    kept = tuple(dc.copy() for dc in comps) if keep_pairs else None
+    for k, dc in enumerate(comps):
+        dc *= fr
+        a[:, k] = np.bincount(i, weights=dc, minlength=n)
+        a[:, k] -= np.bincount(j, weights=dc, minlength=n)
+    return a, rho, (kept + tuple(comps) if keep_pairs else None)
 
 
 class SpamForce:
@@ -248,6 +250,9 @@ class SpamForce:
             self.box = box
         else:
             self.box = as_box(box.sides if isinstance(box, Box) else box)
+            if getattr(kernel, "dim", self.box.size) != self.box.size:
+                raise ParameterError("kernel", f"a {self.box.size}D kernel for a "
+                                     f"{self.box.size}D box", f"{kernel.dim}D")
             check_box_vs_cutoff(self.box, self.cutoff)
         self.nbrs: NeighbourList | None = None
         self.n_builds = 0
@@ -321,8 +326,8 @@ def spam_energy(x, v, box, kernel, eos, m=1.0, pairs=None) -> Energies:
     """
     v = as_positions(v, "v")
     rho = density(x, box, kernel, m, pairs)
-    if v.shape != (rho.shape[0], 2):
-        raise ParameterError("v", f"an array of shape {(rho.shape[0], 2)}", v.shape)
+    if v.shape != np.shape(x):
+        raise ParameterError("v", f"an array of shape {np.shape(x)}", v.shape)
     m = float(m)
     internal = m * float(np.sum(eos.energy_per_mass(rho)))
     kinetic = 0.5 * m * float(np.sum(v * v))

@@ -125,7 +125,8 @@ def test_existing_output_is_never_overwritten(tmp_path):
     (["--engine", "x"], "--engine must be one of lammps, numpy"),
     (["--pair", "spline"], "--pair must be one of table, lepton"),
     (["--engine", "numpy", "--pair", "lepton"], "--pair must be left at its default"),
-    (["--energy", "-1"], "--energy must be a finite number > 0"),
+    (["--energy", "-1"], "--energy must be above the lattice's internal energy"),
+    (["--energy", "nan"], "--energy must be a finite number"),
     (["--reversal", "-3"], "--reversal must be an integer >= 0"),
     (["--cell", "round"], "--cell must be one of square, hex"),
     (["--cell", "hex", "--engine", "numpy", "--side", "8"], "--side must be at least 11 for the "

@@ -71,8 +71,12 @@ def test_frames_evenly_spaced_through_t_end():
     ({"seed": -1}, "seed must be an integer >= 0"),
     ({"grid": 0.0}, "grid must be a finite number > 0"),
     ({"grid": 1000.0}, "grid must be a spacing in"),
-    ({"energy": 0.0}, "energy must be a finite number > 0"),
-    ({"energy": math.nan}, "energy must be a finite number > 0"),
+    ({"energy": math.nan}, "energy must be a finite number"),
+    ({"energy": math.inf}, "energy must be a finite number"),
+    ({"dim": 4}, "dim must be 2 or 3"),
+    ({"dim": 3, "cell": "hex"}, "cell must be square in 3D"),
+    ({"dim": 3, "side": 200}, "side must be an integer in [1, 128]"),
+    ({"eos_name": "vdw"}, "eos must be one of ideal, polytrope, isothermal"),
 ])
 def test_validation(kw, message):
     if message is None:
@@ -98,3 +102,11 @@ def test_hexagonal_cell_geometry():
     with pytest.raises(ParameterError, match=r"side must be larger than h = 6 / 1.0746 \(at least 6\)"):
         FreeExpansion(side=5, cell="hex")
     FreeExpansion(side=6, cell="hex")  # 2 L a = 12.9 > 2h
+
+
+@pytest.mark.parametrize("energy", [0.0, -1.0, 0.47])
+def test_energy_below_the_lattice_is_refused_when_the_state_is_made(energy):
+    """E/N may be any finite number (an isothermal gas's u can be negative), but not below the
+    lattice's own internal energy: there is no kinetic energy to give (0.478 for side 64)."""
+    with pytest.raises(ParameterError, match="^energy must be above the lattice's internal"):
+        FreeExpansion(energy=energy).initial_state()
