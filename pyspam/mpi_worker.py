@@ -98,7 +98,7 @@ def check_mpi(nprocs: int) -> None:
 def _spec_to_json(spec) -> dict:
     fields = {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec)
               if f.name not in ("kernel", "eos")}
-    out = {"class": type(spec).__name__, "h": spec.kernel.h, **fields}
+    out = {"class": type(spec).__name__, "h": spec.kernel.h, "dim": spec.kernel.dim, **fields}
     if hasattr(spec, "eos"):  # an EAM spec: its equation of state by class and fields
         out["eos"] = {"class": type(spec.eos).__name__, **dataclasses.asdict(spec.eos)}
     return out
@@ -114,7 +114,7 @@ def _spec_from_json(data: dict):
     if "eos" in data:
         law = dict(data.pop("eos"))
         data["eos"] = getattr(eos_module, law.pop("class"))(**law)
-    return cls(Lucy(data.pop("h")), **data)
+    return cls(Lucy(data.pop("h"), data.pop("dim", 2)), **data)
 
 
 def _json_default(value):

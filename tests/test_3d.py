@@ -138,3 +138,21 @@ def test_bad_3d_input(tmp_path, capsys, args, needle):
     assert code == 2, err
     assert needle in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_dim3_over_mpi_ranks_equals_serial(tmp_path):
+    """--dim 3 --np 2: the ranks rebuild the EAM spec from the job file with its 3D kernel (a 2D
+    kernel there once gave wrong densities, which the density guard stopped at step 1), and the
+    energies equal the serial run's to round-off."""
+    from helpers import run_cli
+
+    common = ["expand", "--dim", 3, "--side", 10, "--h", 4, "--t-end", 0.3, "--frames", 4,
+              "--quiet"]
+    series = {}
+    for name, extra in (("serial", []), ("np2", ["--np", 2])):
+        p = run_cli(*common, *extra, "--out", tmp_path / name)
+        assert p.returncode == 0, p.stderr
+        _, series[name] = read_results(tmp_path / name / "results.h5")
+    for key in ("E_internal", "K_lab", "S_lag"):
+        np.testing.assert_allclose(series["np2"][key], series["serial"][key], rtol=1e-9,
+                                   err_msg=key)
