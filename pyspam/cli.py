@@ -40,7 +40,9 @@ EXAMPLES = {
         "pyspam analyze my.lammpstrj --out my.h5 --backend multiprocessing --workers 2"],
     "pyspam validate": [
         "pyspam validate                       # N = 256, a few seconds (7 s here)",
-        "pyspam validate --side 24 --out runs/val24"],
+        "pyspam validate --side 24 --out runs/val24",
+        "pyspam validate --eos polytrope --gamma 1.4    # LAMMPS's EAM against numpy",
+        "pyspam validate --dim 3                        # the 3D ideal gas, N = 1000"],
     "pyspam bench": [
         "pyspam bench stability --quick --out runs/stability",
         "pyspam bench accuracy --quick --out runs/accuracy"],
@@ -177,9 +179,18 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--quiet", action="store_true", help="no progress bar")
     val = sub.add_parser("validate", help="cross-validate LAMMPS against the numpy SPAM engine",
                          description="One initial state through both engines: forces, "
-                         "trajectories, a full expansion, convergence orders and time reversal, "
-                         "as a table of checks; exit status 1 if any fails.")
-    val.add_argument("--side", type=integer, default=16, help="lattice side L (default 16)")
+                         "trajectories, a full expansion, convergence orders (2D paper's gas) and "
+                         "time reversal, as a table of checks; exit status 1 if any fails.")
+    val.add_argument("--side", type=integer, default=None,
+                     help="lattice side L (default 16 in 2D, 10 in 3D)")
+    val.add_argument("--h", type=number, default=None,
+                     help="Lucy kernel range (default 6 in 2D, 4 in 3D)")
+    val.add_argument("--dim", type=integer, default=2, metavar="2|3", help="dimension (default 2)")
+    val.add_argument("--eos", default="ideal", metavar="ideal|polytrope|isothermal",
+                     help="equation of state (default ideal: the paper's gas in 2D); any other "
+                     "runs LAMMPS as EAM")
+    val.add_argument("--gamma", type=number, default=None, metavar="G",
+                     help="the exponent of --eos polytrope (> 1)")
     val.add_argument("--out", default=None, metavar="DIR",
                      help="run directory (default: a new runs/validate-L<side>-NNN)")
     val.add_argument("--force", action="store_true", help="overwrite a previous validation")
@@ -250,7 +261,8 @@ def _run(args, command_line: str, argv) -> int:
         from .validate import format_table, validate
 
         checks, run_dir = validate(args.side, args.out, force=args.force,
-                                   progress=_progress_lines(args))
+                                   progress=_progress_lines(args), dim=args.dim,
+                                   eos_name=args.eos, gamma=args.gamma, h=args.h)
         print(format_table(checks))
         failed = [c for c in checks if c.passed is False]
         print(f"{len(checks) - len(failed)} of {len(checks)} checks passed or informed, "

@@ -5,6 +5,11 @@ Their agreement is a numerical proof of the isomorphism: the numpy engine never 
 potential, it sums densities and applies m dv_i/dt = -m^2 sum_j [(P/rho^2)_i + (P/rho^2)_j] grad_i w_ij.
 :func:`validate` runs one initial state through both and returns a table of checks, each with its
 measured figure, the bound it must meet and why.
+
+For any other equation of state, or in 3D (``pyspam validate --eos ... --dim 3``), LAMMPS runs the
+embedded-atom form (:class:`pyspam.pair_spec.EamSpec`) and :func:`validate` checks it against the
+numpy SPAM sums the same way: forces (to the EAM table's measured error), trajectories, a whole
+expansion, time reversal; the convergence orders (a 2D cluster) belong to the 2D paper's gas.
 """
 
 from __future__ import annotations
@@ -19,7 +24,8 @@ import numpy as np
 from . import numpy_engine as ne
 from .eos import IsomorphicIdealGas
 from .lammps_engine import lammps_forces, sample_trajectory
-from .runs import expand, new_run_dir
+from .analysis import entropies_defined
+from .runs import expand, new_run_dir, pair_spec
 from .scenes import FreeExpansion
 from .pair_spec import LeptonSpec, TableSpec
 from .space import Box
@@ -50,8 +56,9 @@ def _min_image(dx, box):
     return Box(box).minimum_image(dx)
 
 
-def _numpy_forces(x, lo, box, kernel, m=1.0, D=1.0):
-    a, _ = ne.spam_accelerations(np.asarray(x) - lo, box, kernel, IsomorphicIdealGas(D=D, m=m), m)
+def _numpy_forces(x, lo, box, kernel, m=1.0, D=1.0, eos=None):
+    eos = IsomorphicIdealGas(D=D, m=m) if eos is None else eos
+    a, _ = ne.spam_accelerations(np.asarray(x) - lo, box, kernel, eos, m)
     return m * a
 
 
@@ -80,6 +87,20 @@ def force_checks(workdir: Path, label: str, x, lo, hi, kernel) -> list[Check]:
     ]
 
 
+def eam_force_checks(workdir: Path, label: str, x, lo, hi, scene: FreeExpansion) -> list[Check]:
+    """numpy SPAM forces against LAMMPS's EAM table, within 10 times the table's error measured
+    on random gases (:meth:`EamSpec.check <pyspam.pair_spec.EamSpec.check>`)."""
+    box = np.asarray(hi) - np.asarray(lo)
+    f_np = _numpy_forces(x, lo, box, scene.kernel, eos=scene.eos)
+    spec = pair_spec(scene, "eam")
+    run = workdir / f"forces-{label}-eam"
+    eps = spec.check(run)["table_force_error"]
+    f_eam, _, _ = lammps_forces(run, x, lo, hi, spec)
+    d = float(np.max(np.abs(f_np - f_eam)) / np.max(np.abs(f_np)))
+    return [Check(f"forces, {label}: numpy vs LAMMPS eam", d, 10 * eps, d <= 10 * eps,
+                  f"max|dF|/max|F|; bound = 10 x the EAM table's measured error {eps:.1e}")]
+
+
 def lyapunov_fit(t, sep, lo=1e-13, hi=1e-4):
     """Exponential rate of ``sep(t)`` fitted where ``lo < sep < hi``; ``(rate, r, n_points)``."""
     t, sep = np.asarray(t), np.asarray(sep)
@@ -91,24 +112,40 @@ def lyapunov_fit(t, sep, lo=1e-13, hi=1e-4):
     return float(rate), r, int(np.count_nonzero(use))
 
 
+def _exact_pair(scene: FreeExpansion, workdir: Path):
+    """LAMMPS's most exact form of the scene's forces: Lepton for the paper's gas, else EAM."""
+    if scene.pair_potential:
+        return LeptonSpec(scene.kernel)
+    spec = pair_spec(scene, "eam")
+    spec.check(workdir)
+    return spec
+
+
 def trajectory_check(workdir: Path, scene: FreeExpansion, st, t_total=80.0, every=10):
-    """Both engines by velocity Verlet (LAMMPS with the exact Lepton form) from one state."""
+    """Both engines by velocity Verlet (LAMMPS with the exact Lepton form, or EAM) from one state.
+    With EAM the first separation is the table's (bound 1e-6), not round-off."""
     samples = int(round(t_total / (every * scene.dt))) + 1
+    pair = _exact_pair(scene, workdir / "trajectory-lammps")
     X_l, _ = sample_trajectory(workdir / "trajectory-lammps", st.x, st.v, st.box_lo, st.box_hi,
-                               LeptonSpec(scene.kernel), dt=scene.dt, every=every, samples=samples)
-    X_n, _ = ne.sample_trajectory(st.x - st.box_lo, st.v, st.box, scene.kernel, dt=scene.dt,
-                              every=every, samples=samples)
+                               pair, dt=scene.dt, every=every, samples=samples)
+    X_n, _ = ne.sample_trajectory(st.x - st.box_lo, st.v, st.box, scene.kernel, scene.eos,
+                                  dt=scene.dt, every=every, samples=samples)
     d = _min_image((X_l - st.box_lo) - X_n, st.box)
     sep = np.max(np.sqrt(np.sum(d * d, axis=-1)), axis=1)
     t = np.arange(samples) * every * scene.dt
-    rate, r, npts = lyapunov_fit(t, sep)
+    exact = scene.pair_potential
+    rate, r, npts = lyapunov_fit(t, sep, *((1e-13, 1e-4) if exact else (1e-6, 1e-2)))
     first = float(sep[1])
+    bound = 1e-12 if exact else 1e-6
     checks = [
-        Check("trajectories: separation after the first sample", first, 1e-12, first < 1e-12,
-              f"max_i |x_lammps - x_numpy| at t = {t[1]:g}; round-off"),
-        Check("trajectories: exponential growth (chaos) fit, r", r, 0.95,
-              bool(npts >= 4 and r > 0.95 and rate > 0),
-              f"log separation linear in t over {npts} samples in (1e-13, 1e-4)"),
+        Check("trajectories: separation after the first sample", first, bound, first < bound,
+              f"max_i |x_lammps - x_numpy| at t = {t[1]:g}; "
+              + ("round-off" if exact else "the EAM table's error")),
+        Check("trajectories: exponential growth (chaos) fit, r", r, 0.95 if exact else None,
+              bool(npts >= 4 and r > 0.95 and rate > 0) if exact else None,
+              f"log separation linear in t over {npts} samples in "
+              + ("(1e-13, 1e-4)" if exact else "(1e-6, 1e-2); only informs with EAM: the table "
+                 "error keeps seeding the separation, which grows in steps early on")),
         Check("largest Lyapunov exponent estimate", rate, None, None,
               "fitted rate of the separation, per unit time m/(D rho0)"),
     ]
@@ -127,6 +164,17 @@ def expansion_check(workdir: Path, scene: FreeExpansion):
     b = expand(scene, workdir / "expansion-numpy", engine="numpy", force=True)
     sa, sb = a.series, b.series
     late = sa["t_over_tau"] >= 1.0
+    if not entropies_defined(scene.eos, scene.dim):  # no entropies: the energies per particle
+        checks = []
+        de = float(np.max(np.abs(sa["E_total_md"] - sb["E_total_md"]) / abs(sa["E_total_md"][0])))
+        checks.append(Check("expansion: total energy, LAMMPS vs numpy", de, 2e-5, de < 2e-5,
+                            "max relative difference"))
+        for key in ("E_internal", "K_comoving"):
+            tol = max(4.0 * float(np.std(sa[key][late])), 1e-3 * abs(sa[key][0])) / scene.n
+            d = float(np.max(np.abs(sa[key] - sb[key]))) / scene.n
+            checks.append(Check(f"expansion: {key}/N, LAMMPS vs numpy", d, tol, d <= tol,
+                                "max over frames; bound from its fluctuations after tau"))
+        return checks, a, b
     tol = max(4.0 * float(np.std(sa["S_lag"][late])), 1e-3)
     checks = []
     de = float(np.max(np.abs(sa["E_total_md"] - sb["E_total_md"]) / sa["E_total_md"][0]))
@@ -134,6 +182,8 @@ def expansion_check(workdir: Path, scene: FreeExpansion):
                         "max relative difference; each conserves to 1e-5 and the table's energy "
                         "error adds ~1e-6"))
     for key in ("S_lab", "S_lag", "S_grid", "S_gibbs"):
+        if np.all(np.isnan(sa[key])):  # S_grid in 3D: not computed
+            continue
         d = float(np.max(np.abs(sa[key] - sb[key])))
         checks.append(Check(f"expansion: {key}, LAMMPS vs numpy", d, tol, d <= tol,
                             "max over frames; bound from S_lag fluctuations after tau"))
@@ -194,11 +244,11 @@ def convergence_checks(scene: FreeExpansion, st, workdir: Path) -> list[Check]:
 def reversal_checks(workdir: Path, scene: FreeExpansion, st, k=100) -> list[Check]:
     """Verlet: k steps, reverse velocities, k steps, back to the start within round-off."""
     X, _ = sample_trajectory(workdir / "reversal-lammps", st.x, st.v, st.box_lo, st.box_hi,
-                             LeptonSpec(scene.kernel), dt=scene.dt, every=k, samples=3,
-                             reverse_at=1)
+                             _exact_pair(scene, workdir / "reversal-lammps"), dt=scene.dt,
+                             every=k, samples=3, reverse_at=1)
     d_l = float(np.max(np.abs(_min_image(X[2] - st.x, st.box))))
-    X, _ = ne.sample_trajectory(st.x - st.box_lo, st.v, st.box, scene.kernel, dt=scene.dt, every=k,
-                            samples=3, reverse_at=1)
+    X, _ = ne.sample_trajectory(st.x - st.box_lo, st.v, st.box, scene.kernel, scene.eos,
+                                dt=scene.dt, every=k, samples=3, reverse_at=1)
     d_n = float(np.max(np.abs(X[2] - (st.x - st.box_lo))))
     note = f"max|x - x0| after {k} steps there and back"
     return [Check(f"time reversal, LAMMPS verlet ({k} steps)", d_l, ROUND_OFF_REVERSAL,
@@ -207,30 +257,41 @@ def reversal_checks(workdir: Path, scene: FreeExpansion, st, k=100) -> list[Chec
                   d_n < ROUND_OFF_REVERSAL, note)]
 
 
-def validate(side: int = 16, out=None, *, force: bool = False, progress=print):
-    """Run every check on the free-expansion scene of lattice side ``side``; write
-    ``validation.csv``, ``separation.csv`` and ``separation.png`` into the run directory.
+def validate(side: int | None = None, out=None, *, force: bool = False, progress=print,
+             dim: int = 2, eos_name: str = "ideal", gamma: float | None = None,
+             h: float | None = None):
+    """Run every check on the free-expansion scene of lattice side ``side`` (default 16 in 2D,
+    10 in 3D), dimension ``dim``, equation of state ``eos_name`` (and ``gamma``), kernel range
+    ``h`` (default 6 in 2D, 4 in 3D); write ``validation.csv``, ``separation.csv`` and
+    ``separation.png`` into the run directory.
 
     Returns ``(checks, run_dir)``.
     """
-    scene = FreeExpansion(side=side, frames=21)
+    side = (16 if dim == 2 else 10) if side is None else side
+    h = (6.0 if dim == 2 else 4.0) if h is None else h
+    scene = FreeExpansion(side=side, frames=21, dim=dim, eos_name=eos_name, gamma=gamma, h=h)
     workdir = new_run_dir(out, force, f"validate-L{scene.side}")
     st = scene.initial_state()
     checks = []
+    exact = _exact_pair(scene, workdir / "disordered")
+    forces = (lambda label, x: force_checks(workdir, label, x, st.box_lo, st.box_hi,
+                                             scene.kernel)) if scene.pair_potential else \
+        (lambda label, x: eam_force_checks(workdir, label, x, st.box_lo, st.box_hi, scene))
     progress("forces on the initial lattice ...")
-    checks += force_checks(workdir, "lattice", st.x, st.box_lo, st.box_hi, scene.kernel)
+    checks += forces("lattice", st.x)
     progress("forces on an expanded, disordered frame (t = tau/2) ...")
     n_half = int(round(0.5 * scene.tau / scene.dt))
     X, _ = sample_trajectory(workdir / "disordered", st.x, st.v, st.box_lo, st.box_hi,
-                             LeptonSpec(scene.kernel), dt=scene.dt, every=n_half, samples=2)
-    checks += force_checks(workdir, "disordered", X[-1], st.box_lo, st.box_hi, scene.kernel)
+                             exact, dt=scene.dt, every=n_half, samples=2)
+    checks += forces("disordered", X[-1])
     progress("trajectories, both engines by velocity Verlet ...")
     traj, t, sep = trajectory_check(workdir, scene, st)
     checks += traj
     progress("full expansion in both engines ...")
     checks += expansion_check(workdir, scene)[0]
-    progress("convergence orders ...")
-    checks += convergence_checks(scene, st, workdir)
+    if scene.pair_potential and dim == 2:
+        progress("convergence orders ...")
+        checks += convergence_checks(scene, st, workdir)
     progress("time reversal ...")
     checks += reversal_checks(workdir, scene, st)
     _write(workdir, checks, t, sep)

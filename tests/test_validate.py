@@ -61,6 +61,39 @@ def test_every_check_passes(validation):
         assert (run_dir / f).stat().st_size > 0
 
 
+#: the same checks for another gas and in 3D (LAMMPS as EAM), pinned; measured in the comments
+PINNED_EAM = {
+    # EAM table force error about 6e-8 (2D) / 8e-8 (3D) of the largest force
+    "forces, lattice: numpy vs LAMMPS eam": ("<", 1e-6),  # 1.3e-9 (2D 1.4), 5.4e-11 (3D)
+    "forces, disordered: numpy vs LAMMPS eam": ("<", 1e-6),  # 1.0e-7, 1.3e-7
+    "trajectories: separation after the first sample": ("<", 1e-6),  # 3.4e-10, 4.4e-10
+    "expansion: total energy, LAMMPS vs numpy": ("<", 1e-6),  # 2.8e-9, 6.9e-11
+    "time reversal, LAMMPS verlet (100 steps)": ("<", 1e-12),  # 9.8e-15, 8.9e-15
+    "time reversal, numpy verlet (100 steps)": ("<", 1e-12),  # 7.1e-15, 8.9e-15
+}
+
+
+@pytest.mark.parametrize("kw, extra", [
+    ({"eos_name": "polytrope", "gamma": 1.4},  # energies (no entropy): 3.3e-7, 8.7e-7 per particle
+     {"expansion: E_internal/N, LAMMPS vs numpy": ("<", 1e-4),
+      "expansion: K_comoving/N, LAMMPS vs numpy": ("<", 1e-4)}),
+    pytest.param({"dim": 3},  # the 3D ideal gas's entropies: 1.3e-8, 3.2e-8, 6.9e-9
+                 {"expansion: S_lab, LAMMPS vs numpy": ("<", 1e-5),
+                  "expansion: S_lag, LAMMPS vs numpy": ("<", 1e-5),
+                  "expansion: S_gibbs, LAMMPS vs numpy": ("<", 1e-5)}, marks=pytest.mark.slow),
+])
+def test_validate_eam_and_3d(tmp_path, kw, extra):
+    """pyspam validate --eos polytrope --gamma 1.4 (and, slow, --dim 3): LAMMPS's EAM against
+    the numpy SPAM sums, every figure against a bound pinned here."""
+    checks, _ = validate(None, tmp_path / "v", progress=lambda m: None, **kw)
+    assert not [(c.name, c.figure) for c in checks if c.passed is False]
+    by_name = {c.name: c.figure for c in checks}
+    pinned = {**PINNED_EAM, **extra}
+    assert set(pinned) <= set(by_name)
+    for name, (_, bound) in pinned.items():
+        assert by_name[name] < bound, (name, by_name[name], bound)
+
+
 def test_isomorphism_to_round_off(validation):
     """The SPAM form (numpy) and the pair potential (LAMMPS lepton) give the same forces."""
     checks, _ = validation
