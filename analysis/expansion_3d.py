@@ -40,6 +40,7 @@ dropped (listed in the table's notes).
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import math
 import os
@@ -429,6 +430,7 @@ def plot(rows, dec, path):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.9), dpi=90)
     hs = sorted({r["h"] for r in rows})
@@ -444,6 +446,10 @@ def plot(rows, dec, path):
         ax.plot([], [], "kx:", lw=0.8, ms=4, label="same, from cold lattice")
     ax.axhline(1.0, color="k", lw=0.7, ls="--")
     ax.set_xscale("log")
+    ns = sorted({r["N"] for r in rows})
+    ax.set_xticks(ns)
+    ax.set_xticklabels([f"{n}" for n in ns], fontsize=8)
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.set_xlabel("N = L^3")
     ax.set_ylabel(r"$\Delta S_{\rm Lag}/(k \ln 8)$")
     ax.set_title("3D Lagrangian rise against N (final: last 5 frames)", fontsize=10)
@@ -469,7 +475,7 @@ def plot(rows, dec, path):
     bx.set_xlabel(f"h  (L = {lmax}, N = {lmax ** 3})")
     bx.set_ylabel(r"$\Delta S_{\rm Lag}/(k \ln 8)$")
     bx.set_title(f"against the kernel range at L = {lmax}", fontsize=10)
-    bx.legend(frameon=False, fontsize=7, loc="lower right")
+    bx.legend(frameon=False, fontsize=7, loc="best")
     fig.tight_layout()
     return common.save_figure(fig, path)
 
@@ -486,10 +492,11 @@ def study_text(st: dict, dec: list[dict]) -> str:
     lines = ["", "## The shortfall 1 - Delta S_lag / ln 8, split", "",
              "Parts in units of ln 8, from the last 5 frames of each dump (numpy; (c) is the mean "
              f"of {MC_SAMPLES} Poisson samples at rho0/8). S_cold = (3/2) ln(9/10) is a cold "
-             "lattice's S_lag whatever its densities. The parts add up to the shortfall (closure: "
-             f"max |sum - shortfall| = {max(abs(d['closure']) for d in dec):.1e}; the numpy S_lag "
-             "against the results file's: max |difference| = "
-             f"{max(abs(d['dS_check_ln8'] - d['dS_lag_ln8']) for d in dec):.1e} ln 8).", ""]
+             "lattice's S_lag whatever its densities. The parts are differences along the ladder, so "
+             "they add up to the shortfall of the numpy re-computation of the run's S_lag, which "
+             "matches the results file's to "
+             f"{max(abs(d['dS_check_ln8'] - d['dS_lag_ln8']) for d in dec):.1e} ln 8 (largest "
+             "difference over the runs).", ""]
     lines.append("| " + " | ".join(h for _, h, _ in DEC_COLUMNS) + " |")
     lines.append("|" + "---|" * len(DEC_COLUMNS))
     fmt = lambda v, f: (format(v, f) if f and isinstance(v, (int, float)) else str(v))  # noqa: E731
@@ -586,14 +593,14 @@ def main(argv=None):
     dec.sort(key=lambda d: (d["h"], d["side"]))
     out = args.out
     png = plot(rows, dec, out / "expansion_3d.png")
-    csv_path, md_path = common.write_table(rows, COLUMNS + CSV_EXTRA, out / "expansion_3d",
+    csv_path, md_path = common.write_table(rows, COLUMNS, out / "expansion_3d",
                                            "3D free expansion: Delta S_lag against N and h",
                                            notes(dropped))
-    # the markdown keeps the asked-for columns; the csv has the extra ones as well
-    common.write_table(rows, COLUMNS, out / ".expansion_3d_md", "3D free expansion: Delta S_lag "
-                       "against N and h", notes(dropped))
-    os.replace(out / ".expansion_3d_md.md", md_path)
-    (out / ".expansion_3d_md.csv").unlink()
+    with open(csv_path, "w", newline="") as fh:  # the csv has the extra columns as well
+        w = csv.writer(fh)
+        w.writerow([k for k, _, _ in COLUMNS + CSV_EXTRA])
+        for r in rows:
+            w.writerow([r[k] for k, _, _ in COLUMNS + CSV_EXTRA])
     st = studies(rows, dec) if dec else {}
     if dec:
         with open(md_path, "a") as fh:

@@ -174,6 +174,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="MDAnalysis backend for the frames (default serial, with a progress bar)")
     a.add_argument("--workers", type=integer, default=1,
                    help="processes for a parallel backend (default 1)")
+    a.add_argument("--dim", type=integer, default=None, metavar="2|3",
+                   help="dimension (default the dump's: 3 if its z coordinates vary)")
+    a.add_argument("--eos", default="ideal", metavar="ideal|polytrope|isothermal",
+                   help="the gas, sound speed 1 at rho0 (default ideal: the paper's in 2D, "
+                   "P ~ rho^(5/3) in 3D)")
+    a.add_argument("--gamma", type=number, default=None, metavar="G",
+                   help="the exponent of --eos polytrope (> 1)")
     a.add_argument("--out", required=True, metavar="FILE.h5", help="results file to write")
     a.add_argument("--force", action="store_true", help="overwrite an existing results file")
     a.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -291,7 +298,8 @@ def _run(args, command_line: str, argv) -> int:
         grid = None if args.grid is None else check_positive("grid", args.grid)
         report = analyze(args.dump, args.out, h=h, dt=dt, grid=grid, tau=tau, force=args.force,
                          verbose=not args.quiet, command_line=command_line,
-                         backend=args.backend, workers=args.workers)
+                         backend=args.backend, workers=args.workers, dim=args.dim,
+                         eos_name=args.eos, gamma=args.gamma)
         print(f"results: {report.results_file}  (N = {report.attrs['N']})")
     print(summary_table(report.series, n=int(report.attrs["N"])))
     print(error_report(report.attrs))

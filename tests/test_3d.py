@@ -156,3 +156,23 @@ def test_dim3_over_mpi_ranks_equals_serial(tmp_path):
     for key in ("E_internal", "K_lab", "S_lag"):
         np.testing.assert_allclose(series["np2"][key], series["serial"][key], rtol=1e-9,
                                    err_msg=key)
+
+
+def test_analyze_takes_the_dumps_dimension(tmp_path, capsys):
+    """pyspam analyze of a 3D dump is a 3D analysis by default (its S_lag equals the run's own),
+    and --dim 2 on it is refused in one line rather than silently dropping z."""
+    run = tmp_path / "run"
+    common = ["--dim", 3, "--side", 8, "--h", 4, "--t-end", 0.2, "--frames", 3, "--quiet"]
+    code, _, err = run_main(["expand", *common, "--out", run], capsys)
+    assert code == 0, err
+    code, _, err = run_main(["analyze", run / DUMP_FILE, "--h", 4, "--out", tmp_path / "a.h5",
+                             "--quiet"], capsys)
+    assert code == 0, err
+    attrs, a = read_results(tmp_path / "a.h5")
+    _, b = read_results(run / "results.h5")
+    assert attrs["dim"] == 3
+    np.testing.assert_array_equal(a["S_lag"], b["S_lag"])
+    code, _, err = run_main(["analyze", run / DUMP_FILE, "--h", 4, "--dim", 2, "--out",
+                             tmp_path / "b.h5"], capsys)
+    assert code == 2 and "--dim must be 3 for this dump" in err
+    assert not (tmp_path / "b.h5").exists()
