@@ -129,6 +129,11 @@ def build_parser() -> argparse.ArgumentParser:
                    "P = rho^2/2), polytrope P = K rho^gamma (with --gamma), isothermal P = rho")
     e.add_argument("--gamma", type=number, default=None, metavar="G",
                    help="the exponent of --eos polytrope (> 1)")
+    e.add_argument("--eam-points", type=integer, default=2001, metavar="N",
+                   help="points in r and in rho of an EAM table (default 2001)")
+    e.add_argument("--max-table-error", type=number, default=1e-5, metavar="E",
+                   help="the largest force error (of the largest force) an EAM table may have, "
+                   "measured from LAMMPS before the run; a coarser table is refused (default 1e-5)")
     e.add_argument("--dim", type=integer, default=2, metavar="2|3",
                    help="dimension (default 2); 3 runs an L^3 cube in a (2L)^3 box, the ideal gas "
                    "P ~ rho^(5/3) by default (embedded-atom in LAMMPS)")
@@ -287,7 +292,8 @@ def _run(args, command_line: str, argv) -> int:
         report = expand(scene, args.out, engine=args.engine, integrator=args.integrator,
                         pair=args.pair, reversal=args.reversal, nprocs=args.nprocs,
                         threads=args.threads, balance=args.balance,
-                        oversubscribe=args.oversubscribe,
+                        oversubscribe=args.oversubscribe, eam_points=args.eam_points,
+                        max_table_error=args.max_table_error,
                         force=args.force, verbose=not args.quiet, command_line=command_line)
         print(f"run directory: {report.run_dir}  ({report.attrs['method']}, N = {scene.n}, "
               f"h = {scene.h:g}, dt = {scene.dt:g}, {scene.steps} steps, tau = {scene.tau:g})")

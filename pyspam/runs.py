@@ -26,7 +26,7 @@ from .plots import plot_entropy
 from .results import write_json_atomic, write_npz_atomic, write_results
 from .scenes import FreeExpansion, check_int
 from .stability import ENERGY_THRESHOLD
-from .pair_spec import EamSpec, LeptonSpec, TableSpec
+from .pair_spec import EAM_CHECK_FILE, EAM_POINTS, EamSpec, LeptonSpec, TableSpec
 from .space import Box
 
 RESULTS_FILE = "results.h5"
@@ -119,6 +119,9 @@ class EngineRecord:
         return (self.E_total - self.E_total[0]) / self.E_total[0]
 
 
+#: the largest force error (of the largest force) an EAM table may have; a coarser one is refused
+MAX_TABLE_ERROR = 1e-5
+
 #: the largest density of a 3D EAM table (rho0 units): the run stops before a particle passes it
 EAM_RHO_MAX_3D = 2.0
 
@@ -151,13 +154,35 @@ def check_engine(engine: str, integrator: str, pair: str | None = None,
     return pair
 
 
-def pair_spec(scene: FreeExpansion, pair: str):
-    """The pair specification of ``pair`` (:data:`PAIRS`) for the scene."""
+def pair_spec(scene: FreeExpansion, pair: str, eam_points: int = EAM_POINTS):
+    """The pair specification of ``pair`` (:data:`PAIRS`) for the scene (``eam_points`` points in
+    r and in rho for an EAM table)."""
     if pair == "lepton":
         return LeptonSpec(scene.kernel, m=scene.m, D=scene.D)
     if pair == "eam":  # in 3D the table covers 2 rho0, so that its check can probe all of it
-        return EamSpec(scene.kernel, scene.eos, m=scene.m,
+        return EamSpec(scene.kernel, scene.eos, m=scene.m, n_r=eam_points, n_rho=eam_points,
                        **({"rho_max": EAM_RHO_MAX_3D} if scene.dim == 3 else {}))
+
+
+def check_eam_table(scene: FreeExpansion, eam_points, max_error: float) -> dict:
+    """Measure the EAM table's error (:meth:`EamSpec.check`, in a scratch directory, before any
+    run directory exists) and refuse a table too coarse for ``max_error`` (the largest force
+    error allowed, of the largest force). Returns the measurement, for the run directory."""
+    import tempfile
+
+    from .kernels import check_positive
+
+    max_error = check_positive("max-table-error", max_error)
+    if isinstance(eam_points, bool) or not isinstance(eam_points, (int, np.integer)) \
+            or not 5 <= eam_points <= 200_000:
+        raise ParameterError("eam-points", "an integer in [5, 200000]", eam_points)
+    with tempfile.TemporaryDirectory(prefix="pyspam-eam-check-") as tmp:
+        measured = pair_spec(scene, "eam", int(eam_points)).check(tmp)
+    if not measured["table_force_error"] <= max_error:
+        raise ParameterError("eam-points", f"more than {eam_points}: that table's force error, "
+                             f"{measured['table_force_error']:.2g} of the largest force (measured "
+                             f"from LAMMPS), is above --max-table-error {max_error:g}", eam_points)
+    return measured
     return TableSpec(scene.kernel, m=scene.m, D=scene.D)
 
 
@@ -230,16 +255,14 @@ def check_numpy_hex(scene: FreeExpansion) -> None:
 
 def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress, *,
                resume: bool = False, stop=None, nprocs: int = 1, threads: int = 1,
-               balance: str = "none") -> EngineRecord:
+               balance: str = "none", eam_points: int = EAM_POINTS) -> EngineRecord:
     """The LAMMPS engine, in-process (``nprocs`` 1, ``threads`` OpenMP threads) or over
     ``nprocs`` MPI ranks (:func:`pyspam.mpi_worker.run_mpi`, the same call on every rank)."""
-    spec = pair_spec(scene, pair)
+    spec = pair_spec(scene, pair, eam_points)
     if pair == "table":
         extra = {"table_style": spec.style, "table_n": spec.n, "table_r_inner": spec.r_inner}
-    elif pair == "eam":
+    elif pair == "eam":  # its error was measured before the run (check_eam_table, expand)
         extra = {"eam_n_r": spec.n_r, "eam_n_rho": spec.n_rho, "eam_rho_max": spec.rho_max}
-        if not resume:  # measured here, in this process, before any MPI rank starts
-            spec.check(run_dir)
     else:
         extra = {}
     kwargs = dict(dt=scene.dt, dump_every=scene.dump_every, frames=scene.frames,
@@ -350,7 +373,8 @@ def _partial_results(run_dir: Path, scene: FreeExpansion, base_attrs: dict, reas
 def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator: str = "verlet",
            pair: str | None = None, reversal: int = 0, force: bool = False, verbose: bool = False,
            command_line: str = "", resume: bool = False, nprocs: int = 1, threads: int = 1,
-           balance: str | None = None, oversubscribe: bool = False) -> ExpandReport:
+           balance: str | None = None, oversubscribe: bool = False,
+           eam_points: int = EAM_POINTS, max_table_error: float = MAX_TABLE_ERROR) -> ExpandReport:
     """Run the free expansion, analyse its dump, write ``results.h5`` and ``entropy.png``.
 
     ``engine`` is ``"lammps"`` (the Lucy pair potential, velocity Verlet) or ``"numpy"`` (the SPAM
@@ -384,11 +408,18 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         check_numpy_hex(scene)
     reversal = check_int("reversal", reversal, 0)
     t0 = time.perf_counter()
+    if pair == "eam" and engine == "lammps" and not resume:  # a table too coarse: refused first
+        new_run_dir(out, force, f"expand-L{scene.side}", create=False)
+        eam_measured = check_eam_table(scene, eam_points, max_table_error)
     if not resume:
         new_run_dir(out, force, f"expand-L{scene.side}", create=False)  # refuse early
     state = scene.initial_state()
     run_dir = Path(out) if resume else new_run_dir(out, force, f"expand-L{scene.side}")
     options = {"engine": engine, "integrator": integrator, "pair": pair, "reversal": reversal}
+    if pair == "eam" and engine == "lammps":
+        options.update(eam_points=int(eam_points), max_table_error=float(max_table_error))
+        if not resume:
+            (run_dir / EAM_CHECK_FILE).write_text(json.dumps(eam_measured))
     if not resume:
         write_json_atomic(run_dir / RUN_FILE, {"scene": scene.arguments(), "options": options,
                                                "parallel": parallel,
@@ -401,7 +432,8 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
               StopRequest() as stop):
             if engine == "lammps":
                 md = run_lammps(scene, run_dir, state, pair, progress, resume=resume, stop=stop,
-                                nprocs=nprocs, threads=threads, balance=balance)
+                                nprocs=nprocs, threads=threads, balance=balance,
+                                eam_points=eam_points)
             else:
                 md = run_numpy(scene, run_dir, state, integrator, progress, resume=resume,
                                stop=stop)

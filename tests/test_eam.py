@@ -133,6 +133,10 @@ def test_polytrope_expansion_lammps_eam_against_numpy(tmp_path, capsys):
     (["--eos", "isothermal", "--gamma", "1.4"], "--gamma must be left out with --eos isothermal"),
     (["--eos", "polytrope", "--gamma", "1.4", "--pair", "table"], "--pair must be eam"),
     (["--eos", "isothermal", "--pair", "lepton"], "--pair must be eam"),
+    (["--eos", "isothermal", "--eam-points", "41"], "--eam-points must be more than 41: that "
+     "table's force error"),
+    (["--eos", "isothermal", "--eam-points", "3"], "--eam-points must be an integer in [5, 200000]"),
+    (["--eos", "isothermal", "--max-table-error", "0"], "--max-table-error must be a finite number"),
 ])
 def test_bad_eos_input(tmp_path, capsys, args, needle):
     out = tmp_path / "run"
