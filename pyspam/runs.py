@@ -162,6 +162,7 @@ def pair_spec(scene: FreeExpansion, pair: str, eam_points: int = EAM_POINTS):
     if pair == "eam":  # in 3D the table covers 2 rho0, so that its check can probe all of it
         return EamSpec(scene.kernel, scene.eos, m=scene.m, n_r=eam_points, n_rho=eam_points,
                        **({"rho_max": EAM_RHO_MAX_3D} if scene.dim == 3 else {}))
+    return TableSpec(scene.kernel, m=scene.m, D=scene.D)
 
 
 def check_eam_table(scene: FreeExpansion, eam_points, max_error: float) -> dict:
