@@ -32,6 +32,7 @@ EXAMPLES = {
         "pyspam expand --cell hex --energy 2             # hexagonal cell, a hotter gas",
         "pyspam expand --eos polytrope --gamma 1.4       # another gas, as EAM in LAMMPS",
         "pyspam expand --dim 3 --side 12 --h 4           # the 3D ideal gas, N = 1728",
+        "pyspam expand --scene slab --side 128           # against the exact rarefaction",
         "pyspam expand --np 2 --side 128                 # two MPI ranks",
         "pyspam expand --resume runs/expand-L64-001      # continue an interrupted run"],
     "pyspam analyze": [
@@ -109,8 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--side", type=integer, default=64, help="lattice side L, N = L^2 (default 64)")
     e.add_argument("--h", type=number, default=6.0, help="Lucy kernel range (default 6)")
     e.add_argument("--dt", type=number, default=0.05, help="time step (default 0.05)")
-    e.add_argument("--t-end", type=number, default=2.0,
-                   help="run length in sound-traversal times tau = 2L/c0 (default 2)")
+    e.add_argument("--t-end", type=number, default=None,
+                   help="run length in sound-traversal times tau = 2L/c0 (default 2; the slab: "
+                   "as long as its exact solution holds)")
     e.add_argument("--frames", type=integer, default=41,
                    help="frames dumped and analysed, t = 0 included (default 41)")
     e.add_argument("--seed", type=integer, default=1, help="seed of the random velocities")
@@ -134,6 +136,12 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--max-table-error", type=number, default=1e-5, metavar="E",
                    help="the largest force error (of the largest force) an EAM table may have, "
                    "measured from LAMMPS before the run; a coarser table is refused (default 1e-5)")
+    e.add_argument("--scene", default="block", metavar="block|slab",
+                   help="block (default: the paper's L x L block) or slab: a layer L thick along "
+                   "x, --width across, at rest, checked against the exact rarefaction into vacuum")
+    e.add_argument("--width", type=integer, default=None, metavar="W",
+                   help="the slab's periodic width in lattice spacings (default the smallest "
+                   "above 2h)")
     e.add_argument("--dim", type=integer, default=2, metavar="2|3",
                    help="dimension (default 2); 3 runs an L^3 cube in a (2L)^3 box, the ideal gas "
                    "P ~ rho^(5/3) by default (embedded-atom in LAMMPS)")
@@ -288,7 +296,8 @@ def _run(args, command_line: str, argv) -> int:
         scene = FreeExpansion(side=args.side, h=args.h, dt=args.dt, t_end=args.t_end,
                               frames=args.frames, seed=args.seed, grid=args.grid,
                               energy=args.energy, cell=args.cell, eos_name=args.eos,
-                              gamma=args.gamma, dim=args.dim)
+                              gamma=args.gamma, dim=args.dim, shape=args.scene,
+                              width=args.width)
         report = expand(scene, args.out, engine=args.engine, integrator=args.integrator,
                         pair=args.pair, reversal=args.reversal, nprocs=args.nprocs,
                         threads=args.threads, balance=args.balance,

@@ -471,8 +471,14 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
             f"{shlex.quote(str(run_dir / DUMP_FILE))} --h {scene.h:g} --dt {scene.dt:g} --tau "
             f"{scene.tau:g} --grid {grid} --out {shlex.quote(str(run_dir / RESULTS_FILE))}"
         ) from None
-    t2 = time.perf_counter()
     series = {k: res[k] for k in SERIES}
+    units = None
+    if scene.shape == "slab":  # the slab's own: its particles against the exact rarefaction
+        from .exact import SLAB_UNITS, analyze_slab
+
+        series.update(analyze_slab(universe, scene))
+        units = SLAB_UNITS
+    t2 = time.perf_counter()
     series["E_total_md"] = md.E_total
     attrs = {
         **base_attrs, **md.info, "neighbour_skin": NEIGHBOUR_SKIN,
@@ -485,8 +491,11 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         else f"none (NaN): {scene.eos.describe()} is not the {scene.dim}D ideal gas; the energies "
         "are the result",
     }
+    if scene.shape == "slab":
+        attrs["exact_rho_error_max"] = float(np.nanmax(series["rho_error"]))
+        attrs["exact_u_error_max"] = float(np.nanmax(series["u_error"]))
     attrs["wall_total"] = time.perf_counter() - t0
-    path = write_results(run_dir / RESULTS_FILE, attrs, series, force=True)
+    path = write_results(run_dir / RESULTS_FILE, attrs, series, force=True, units=units)
     plot_entropy(series, run_dir / PLOT_FILE,
                  f"free expansion, N = {scene.n}, h = {scene.h:g}, {md.info['method']}", n=scene.n,
                  dim=scene.dim)
@@ -592,6 +601,9 @@ def error_report(attrs: dict) -> str:
                      f"{attrs['table_energy_error']:.1e} energy")
     elif "pair_style" in attrs:
         parts.append(f"forces exact ({attrs['pair_style']})")
+    if "exact_rho_error_max" in attrs:
+        parts.append(f"exact rarefaction: density {attrs['exact_rho_error_max']:.2g} rho0, "
+                     f"velocity {attrs['exact_u_error_max']:.2g} c0 (particle means)")
     if "reversal_error" in attrs:
         parts.append(f"reversal {attrs['reversal_error']:.1e} over {attrs['reversal_steps']} steps")
     times = []

@@ -21,6 +21,7 @@ from .kernels import Lucy, check_finite, check_positive
 MAX_SIDE = 1024
 MAX_SIDE_3D = 128  # N = 128^3 = 2.1 million, with about 900 neighbours each at h = 6
 CELLS = ("square", "hex")
+SHAPES = ("block", "slab")
 
 
 def check_int(name: str, value, lo: int, hi: int | None = None) -> int:
@@ -135,6 +136,13 @@ class FreeExpansion(ReducedScene):
         are a pair potential; any other runs in LAMMPS as an embedded-atom system.
     gamma : float, optional
         The exponent of ``eos_name="polytrope"`` (> 1).
+    shape : {"block", "slab"}
+        ``"block"`` (default): the L x L (x L) block of the paper. ``"slab"``: a layer L thick
+        along x and ``width`` lattice spacings across (periodic in y and z), at rest, in a box 2L
+        long: two rarefaction fans into vacuum with an exact solution (:mod:`pyspam.exact`) until
+        ``exact_valid_until``; the default ``t_end`` is that time.
+    width : int, optional
+        The slab's periodic width in lattice spacings (default the smallest above 2h).
     dim : {2, 3}
         Dimension. In 3D (the paper's Sec. IV end: "the three-dimensional analogue"): an L^3
         simple cubic lattice in the middle of a periodic (2L)^3 box, N = L^3, Lucy's 3D kernel;
@@ -145,7 +153,7 @@ class FreeExpansion(ReducedScene):
     side: int = 64
     h: float = 6.0
     dt: float = 0.05
-    t_end: float = 2.0
+    t_end: float | None = None
     frames: int = 41
     seed: int = 1
     grid: float | None = 1.0
@@ -154,6 +162,8 @@ class FreeExpansion(ReducedScene):
     eos_name: str = "ideal"
     gamma: float | None = None
     dim: int = 2
+    shape: str = "block"
+    width: int | None = None
     m: float = 1.0
     D: float = 1.0
     rho0: float = 1.0
@@ -167,11 +177,29 @@ class FreeExpansion(ReducedScene):
             raise ParameterError("cell", f"one of {', '.join(CELLS)}", self.cell)
         if self.dim == 3 and self.cell != "square":
             raise ParameterError("cell", "square in 3D (a cube)", self.cell)
-        for name in ("h", "dt", "t_end"):
+        if self.shape not in SHAPES:
+            raise ParameterError("scene", f"one of {', '.join(SHAPES)}", self.shape)
+        if self.shape == "slab":
+            if self.cell != "square":
+                raise ParameterError("cell", "square for the slab", self.cell)
+            least = math.floor(2.0 * float(self.h)) + 1
+            set_("width", least if self.width is None else
+                 check_int("width", self.width, least, MAX_SIDE))
+        elif self.width is not None:
+            raise ParameterError("width", "left out unless the scene is the slab", self.width)
+        for name in ("h", "dt"):
             set_(name, check_positive(name.replace("_", "-"), getattr(self, name)))
         self._check_units()
         eos = self.eos  # validates eos_name and gamma
-        if self.energy is None:  # the gas at rest at rho0
+        if self.t_end is None:  # the slab: as long as its exact solution holds
+            set_("t_end", 2.0 if self.shape == "block" else self.exact_valid_until / self.tau)
+        set_("t_end", check_positive("t-end", self.t_end))
+        if self.shape == "slab":  # at rest: its energy is the lattice's own
+            if self.energy is not None:
+                raise ParameterError("energy", "left out for the slab (it starts at rest)",
+                                     self.energy)
+            set_("energy", self.initial_internal_energy() / self.n)
+        elif self.energy is None:  # the gas at rest at rho0
             set_("energy", self.m * float(eos.energy_per_mass(self.rho0)))
         else:
             set_("energy", check_finite("energy", self.energy))
@@ -220,6 +248,16 @@ class FreeExpansion(ReducedScene):
         return 1.0 if self.cell == "square" else math.sqrt(2.0 / math.sqrt(3.0))
 
     @property
+    def exact_valid_until(self) -> float:
+        """The slab's exact solution holds until this time (:func:`pyspam.exact.slab_valid_until`);
+        NaN for the block."""
+        if self.shape != "slab":
+            return math.nan
+        from .exact import slab_valid_until
+
+        return slab_valid_until(float(self.side), float(self.eos.gamma), self.c0)
+
+    @property
     def cell_side(self) -> float:
         """Side of the periodic cell: 2L (square), 2 L a (hexagonal)."""
         return 2.0 * self.side * self.spacing
@@ -251,6 +289,8 @@ class FreeExpansion(ReducedScene):
     def box_extent(self) -> np.ndarray:
         """``(lx, ly)``: the square's sides, or the hexagonal cell's base and height."""
         s = self.cell_side
+        if self.shape == "slab":
+            return np.array([s] + [float(self.width)] * (self.dim - 1))
         if self.cell == "square":
             return np.full(self.dim, s)
         return np.array([s, s * math.sqrt(3) / 2])
@@ -270,6 +310,11 @@ class FreeExpansion(ReducedScene):
     def lattice(self) -> np.ndarray:
         """Initial positions (N, 2), centred on the origin: a square lattice of spacing 1, or a
         triangular one of spacing a in a rhombus (lattice vectors a (1, 0), a (1/2, sqrt(3)/2))."""
+        if self.shape == "slab":
+            axes = [np.arange(self.side) - (self.side - 1) / 2.0]
+            axes += [np.arange(self.width) + 0.5 - self.width / 2.0] * (self.dim - 1)
+            grids = np.meshgrid(*axes, indexing="ij")
+            return np.column_stack([g.ravel() for g in grids])
         if self.dim == 3:
             g = np.arange(self.side) - (self.side - 1) / 2.0
             gx, gy, gz = np.meshgrid(g, g, g, indexing="ij")
@@ -281,9 +326,26 @@ class FreeExpansion(ReducedScene):
         gx, gy = grid[:, 0], grid[:, 1]
         return np.column_stack([a * (gx + gy / 2), a * math.sqrt(3) / 2 * gy])
 
-    def initial_state(self) -> InitialState:
-        """Lattice positions and random velocities with total SPAM energy exactly N * energy."""
+    @property
+    def n(self) -> int:
+        """N: L^d for the block, L W^(d-1) for the slab."""
+        if self.shape == "slab":
+            return self.side * self.width ** (self.dim - 1)
+        return self.side**self.dim
+
+    def initial_internal_energy(self) -> float:
+        """The SPAM internal energy of the initial lattice, self terms included."""
         x = self.lattice()
+        rho = particle_fields(x - self.box_lo, np.zeros_like(x), self.box_extent, self.kernel,
+                              self.m, self.tilt)["rho"]
+        return self.eos.internal_energy(rho, self.m)
+
+    def initial_state(self) -> InitialState:
+        """Lattice positions and random velocities with total SPAM energy exactly N * energy (the
+        slab: at rest)."""
+        x = self.lattice()
+        if self.shape == "slab":
+            return InitialState(x=x, v=np.zeros_like(x), box_lo=self.box_lo, box_hi=self.box_hi)
         rho = particle_fields(x - self.box_lo, np.zeros_like(x), self.box_extent, self.kernel,
                               self.m, self.tilt)["rho"]
         e_internal = self.eos.internal_energy(rho, self.m)
@@ -296,9 +358,12 @@ class FreeExpansion(ReducedScene):
 
     def arguments(self) -> dict:
         """The constructor arguments (enough to rebuild the scene: :meth:`from_arguments`)."""
-        return {k: getattr(self, k) for k in ("side", "h", "dt", "t_end", "frames", "seed",
+        args = {k: getattr(self, k) for k in ("side", "h", "dt", "t_end", "frames", "seed",
                                               "grid", "energy", "cell", "eos_name", "gamma",
-                                              "dim")}
+                                              "dim", "shape", "width")}
+        if self.shape == "slab":
+            args["energy"] = None  # the lattice's own, made again
+        return args
 
     @classmethod
     def from_arguments(cls, args: dict) -> "FreeExpansion":
@@ -306,7 +371,9 @@ class FreeExpansion(ReducedScene):
 
     def parameters(self) -> dict:
         """Every parameter and derived number, for the results file's attributes."""
-        return {"scene": "free_expansion", "dim": self.dim, "cell": self.cell,
+        return {"scene": "free_expansion", "dim": self.dim, "shape": self.shape,
+                "width": "none" if self.width is None else self.width,
+                "exact_valid_until": self.exact_valid_until, "cell": self.cell,
                 "box_tilt": self.tilt, "cell_side": self.cell_side, "side": self.side, "N": self.n, "h": self.h,
                 "dt": self.dt, "t_end_tau": self.t_end, "t_end": self.steps * self.dt,
                 "frames": self.frames, "seed": self.seed, "energy_per_particle": self.energy,

@@ -1,0 +1,115 @@
+"""Exact continuum solutions (issue 15): the centred rarefaction into vacuum as a solution of the
+flow equations, and the slab scene's particles against it, error falling with resolution."""
+
+import numpy as np
+import pytest
+
+from helpers import run_main
+from pyspam.exact import rarefaction, slab_profile, slab_valid_until
+from pyspam.results import read_results
+from pyspam.scenes import FreeExpansion
+
+
+def test_ritter_closed_form():
+    """gamma = 2: rho = rho0 (2 - xi)^2 / 9, u = (2/3)(c0 + s/t); head at xi = -1, front at 2."""
+    t = 3.0
+    s = np.linspace(-5.0, 8.0, 53)
+    rho, u = rarefaction(s, t, 2.0)
+    xi = s / t
+    fan = (xi >= -1) & (xi <= 2)
+    np.testing.assert_allclose(rho[fan], (2 - xi[fan]) ** 2 / 9, rtol=1e-14)
+    np.testing.assert_allclose(u[fan], (2 / 3) * (1 + xi[fan]), rtol=1e-14, atol=1e-15)
+    assert np.all(rho[xi < -1] == 1.0) and np.all(u[xi < -1] == 0.0)
+    assert np.all(rho[xi > 2] == 0.0)
+
+
+@pytest.mark.parametrize("gamma", [1.0, 1.4, 5 / 3, 2.0, 3.0])
+def test_rarefaction_solves_the_flow_equations(gamma):
+    """Inside the fan the profile satisfies d rho/dt + d(rho u)/ds = 0 and
+    du/dt + u du/ds + (1/rho) dP/ds = 0 (P = K rho^gamma, K = c0^2 / gamma) by central
+    differences, and it conserves mass: what left s < 0 is what lies in s > 0."""
+    k = 1.0 / gamma
+    t, dt, ds = 2.0, 1e-5, 1e-5
+    front = np.inf if gamma == 1.0 else 2.0 / (gamma - 1.0)
+    s = np.linspace(-0.95, min(0.95 * front, 1.5), 41) * t  # inside the fan
+    def f(s_, t_):
+        return rarefaction(s_, t_, gamma)
+    rho, u = f(s, t)
+    drho_dt = (f(s, t + dt)[0] - f(s, t - dt)[0]) / (2 * dt)
+    du_dt = (f(s, t + dt)[1] - f(s, t - dt)[1]) / (2 * dt)
+    (rp, up), (rm, um) = f(s + ds, t), f(s - ds, t)
+    dflux_ds = (rp * up - rm * um) / (2 * ds)
+    du_ds = (up - um) / (2 * ds)
+    dp_ds = k * (rp**gamma - rm**gamma) / (2 * ds)
+    np.testing.assert_allclose(drho_dt + dflux_ds, 0.0, atol=1e-7)
+    np.testing.assert_allclose(du_dt + u * du_ds + dp_ds / rho, 0.0, atol=1e-7)
+    grid = np.linspace(-1.0 * t - 1, 30 * t, 400001)
+    rho_g, _ = f(grid, t)
+    left = grid < 0
+    lost = np.trapezoid(1.0 - rho_g[left], grid[left])
+    gained = np.trapezoid(rho_g[~left], grid[~left])
+    assert lost == pytest.approx(gained, rel=1e-4)
+
+
+def test_slab_geometry_and_validity():
+    s = FreeExpansion(shape="slab", side=64)
+    assert s.width == 13 and s.n == 64 * 13  # the smallest width above 2h = 12
+    assert list(s.box_extent) == [128.0, 13.0]
+    st = s.initial_state()
+    assert np.all(st.v == 0.0) and np.ptp(st.x[:, 0]) == 63.0
+    assert s.exact_valid_until == pytest.approx(16.0)  # (gamma - 1) L / (4 c0) with gamma = 2
+    assert s.t_end * s.tau == pytest.approx(16.0)
+    assert slab_valid_until(64, 3.0) == 32.0  # then the heads meet first: L / (2 c0)
+    assert FreeExpansion.from_arguments(s.arguments()) == s
+    rho, u = slab_profile(np.array([-40.0, 0.0, 40.0]), 4.0, 64, 2.0)
+    assert rho[1] == 1.0 and u[0] == -u[2] < 0  # the two fronts move apart
+
+
+def test_slab_against_the_exact_rarefaction(tmp_path, capsys):
+    """pyspam expand --scene slab: the particles' SPAM densities and velocities follow the exact
+    rarefaction (mean errors of a few percent at L = 64, h = 6), the flow is isentropic (S_lag
+    stays put: a rarefaction makes no entropy, while S_lab grows), and the error falls with
+    resolution (L = 32 -> 128 at fixed h: by more than half)."""
+    err = {}
+    for side in (32, 128):
+        out = tmp_path / f"L{side}"
+        code, stdout, e = run_main(["expand", "--scene", "slab", "--side", side, "--quiet",
+                                    "--out", out], capsys)
+        assert code == 0, e
+        assert "exact rarefaction: density" in stdout
+        attrs, s = read_results(out / "results.h5")
+        assert attrs["shape"] == "slab" and np.isnan(s["rho_error"][0])
+        err[side] = s["rho_error"][-1]
+        assert s["u_error"][-1] < 0.06
+        assert abs(s["S_lag"][-1] - s["S_lag"][0]) < 0.05
+        assert s["S_lab"][-1] - s["S_lab"][0] > 0.1
+        assert np.max(np.abs(s["energy_error"])) < 1e-5
+    assert err[32] < 0.06 and err[128] < 0.02
+    assert err[128] < 0.5 * err[32]
+
+
+def test_slab_in_the_numpy_engine_and_eam(tmp_path, capsys):
+    """The slab runs in the numpy engine, and with another gas (gamma = 1.4, LAMMPS EAM): the
+    same exact comparison, the same small errors."""
+    for args in (["--engine", "numpy"], ["--eos", "polytrope", "--gamma", 1.4]):
+        out = tmp_path / args[1]
+        code, _, e = run_main(["expand", "--scene", "slab", "--side", 64, "--quiet", *args,
+                               "--out", out], capsys)
+        assert code == 0, e
+        _, s = read_results(out / "results.h5")
+        assert s["rho_error"][-1] < 0.04 and s["u_error"][-1] < 0.05
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--scene", "ball"], "--scene must be one of block, slab"),
+    (["--scene", "slab", "--width", "8"], "--width must be an integer in [13,"),
+    (["--scene", "slab", "--energy", "1"], "--energy must be left out for the slab"),
+    (["--scene", "slab", "--cell", "hex"], "--cell must be square for the slab"),
+    (["--width", "20"], "--width must be left out unless the scene is the slab"),
+])
+def test_bad_slab_input(tmp_path, capsys, args, needle):
+    out = tmp_path / "run"
+    code, _, err = run_main(["expand", *args, "--out", out], capsys)
+    assert code == 2, err
+    assert needle in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
