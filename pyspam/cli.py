@@ -33,6 +33,7 @@ EXAMPLES = {
         "pyspam expand --eos polytrope --gamma 1.4       # another gas, as EAM in LAMMPS",
         "pyspam expand --dim 3 --side 12 --h 4           # the 3D ideal gas, N = 1728",
         "pyspam expand --scene slab --side 128           # against the exact rarefaction",
+        "pyspam expand --scene ball --side 48            # against the exact expanding ball",
         "pyspam expand --np 2 --side 128                 # two MPI ranks",
         "pyspam expand --resume runs/expand-L64-001      # continue an interrupted run"],
     "pyspam analyze": [
@@ -136,9 +137,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--max-table-error", type=number, default=1e-5, metavar="E",
                    help="the largest force error (of the largest force) an EAM table may have, "
                    "measured from LAMMPS before the run; a coarser table is refused (default 1e-5)")
-    e.add_argument("--scene", default="block", metavar="block|slab",
-                   help="block (default: the paper's L x L block) or slab: a layer L thick along "
-                   "x, --width across, at rest, checked against the exact rarefaction into vacuum")
+    e.add_argument("--scene", default="block", metavar="block|slab|ball",
+                   help="block (default: the paper's L x L block); slab: a layer L thick along "
+                   "x, --width across, at rest, checked against the exact rarefaction into vacuum; "
+                   "ball: the exact expanding ball of the ideal gas, checked against it")
     e.add_argument("--width", type=integer, default=None, metavar="W",
                    help="the slab's periodic width in lattice spacings (default the smallest "
                    "above 2h)")

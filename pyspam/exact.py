@@ -1,5 +1,5 @@
-"""Analysis layer, exact continuum solutions: the centred rarefaction into vacuum, and the slab
-scene's comparison of the particles with it (issue 15).
+"""Analysis layer, exact continuum solutions: the centred rarefaction into vacuum (the slab scene)
+and the expanding ball, and the comparison of the particles with them (issue 15).
 
 Centred rarefaction of a polytrope P = K rho^gamma at rest (density rho0, sound speed c0) into
 vacuum, the gas initially filling s < 0 (Toro, *Riemann solvers*, Sec. 4.3; for gamma = 2 Ritter's
@@ -19,9 +19,16 @@ The slab (``FreeExpansion(shape="slab")``) is a layer of thickness L, periodic a
 long: two fans run inward from its faces at x = +-L/2, two fronts outward. Each holds while the
 heads have not met in the middle (t < L / (2 c0)) and the fronts have not met across the
 periodic boundary (t < (gamma - 1) L / (4 c0)): :func:`slab_valid_until`.
+
+The expanding ball (``FreeExpansion(shape="ball")``, gamma = 1 + 2/d, at rest): rho = A0 (R0/R)^d
+(1 - r^2/R^2)^(d/2), u = r R'/R, R(t)^2 = R0^2 + d c_c^2 t^2 with c_c the initial central sound
+speed; the mass-weighted <r^2> is R^2 d / (2d + 2), which the particles' positions measure alone.
+The initial state is a lattice moved radially (:func:`ball_lattice`).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from MDAnalysis.analysis.base import AnalysisBase
@@ -70,24 +77,76 @@ def slab_profile(x, t: float, thickness: float, gamma: float, c0: float = 1.0,
     return rho, np.sign(x) * u
 
 
-class SlabAnalysis(AnalysisBase):
-    """The slab's particles against the exact rarefaction, frame by frame.
+#: the ball's series besides those of the slab
+BALL_SERIES = ("r2_error",)
+BALL_UNITS = {"r2_error": "1"}
+
+#: the integral of (1 - s^2)^(d/2) over the unit ball, by dimension: 2D pi/2, 3D pi^2/8
+BALL_INTEGRAL = {2: math.pi / 2.0, 3: math.pi**2 / 8.0}
+
+
+def ball_radius(t, r0: float, dim: int, c_centre: float = 1.0):
+    """The expanding ball's radius, R(t)^2 = R0^2 + d c_c^2 t^2 (gamma = 1 + 2/d, at rest at 0)."""
+    return np.sqrt(r0 * r0 + dim * c_centre**2 * np.asarray(t, dtype=np.float64) ** 2)
+
+
+def ball_profile(x, t: float, r0: float, dim: int, a0: float = 1.0, c_centre: float = 1.0):
+    """The exact expanding ball at positions ``x`` (N, d) about its centre: density
+    A0 (R0/R)^d (1 - r^2/R^2)^(d/2) and velocity x R'/R, R' = d c_c^2 t / R (Monaghan and Price's
+    toy stars without gravity; gamma = 1 + 2/d)."""
+    x = np.asarray(x, dtype=np.float64)
+    big_r = float(ball_radius(t, r0, dim, c_centre))
+    q = np.minimum(np.sum(x * x, axis=1) / big_r**2, 1.0)
+    rho = a0 * (r0 / big_r) ** dim * (1.0 - q) ** (dim / 2.0)
+    rate = dim * c_centre**2 * t / big_r**2  # R'/R
+    return rho, x * rate
+
+
+def ball_r2(t, r0: float, dim: int, c_centre: float = 1.0):
+    """The exact mass-weighted <r^2> of the ball: R(t)^2 d / (2d + 2)."""
+    return ball_radius(t, r0, dim, c_centre) ** 2 * dim / (2.0 * dim + 2.0)
+
+
+def ball_lattice(points, dim: int, r0: float) -> np.ndarray:
+    """A uniform lattice's points inside a ball (positions about its centre) moved radially so
+    that their density is the exact ball's, A0 (1 - r^2/R0^2)^(d/2): each point keeps its
+    direction and the fraction of the mass inside it (the uniform fraction (r/R_u)^d, R_u the
+    radius of a ball of that many lattice cells, mapped through the ball's cumulative mass)."""
+    points = np.asarray(points, dtype=np.float64)
+    n = len(points)
+    r = np.sqrt(np.sum(points * points, axis=1))
+    unit_ball = {2: math.pi, 3: 4.0 * math.pi / 3.0}[dim]
+    r_u = (n / unit_ball) ** (1.0 / dim)
+    frac = np.minimum((r / r_u) ** dim, 1.0)
+    grid = np.linspace(0.0, 1.0, 200001)  # s = r'/R0
+    cum = np.concatenate([[0.0], np.cumsum(np.diff(grid) * 0.5 * (
+        (1 - grid[1:] ** 2) ** (dim / 2) * grid[1:] ** (dim - 1)
+        + (1 - grid[:-1] ** 2) ** (dim / 2) * grid[:-1] ** (dim - 1)))])
+    cum /= cum[-1]
+    s = np.interp(frac, cum, grid)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.where(r > 0, r0 * s / r, 0.0)
+    return points * scale[:, None]
+
+
+class ExactAnalysis(AnalysisBase):
+    """A scene's particles against its exact solution, frame by frame.
 
     Per frame (t > 0): ``rho_error`` = mean_i |rho_i - rho_exact(x_i, t)| / rho0 with the SPAM
-    density rho_i (:func:`pyspam.fields.particle_fields`), ``u_error`` = mean_i |v_x,i -
-    u_exact(x_i, t)| / c0, and ``rho_error_max`` the largest |rho_i - rho_exact| / rho0; NaN at
-    t = 0, where the fans have no width. Positions are MDAnalysis's (the box shifted to the
-    origin): the slab's centre is then at half the box length.
+    density rho_i (:func:`pyspam.fields.particle_fields`), ``u_error`` = mean_i |v_i -
+    v_exact(x_i, t)| / c0, ``rho_error_max`` the largest |rho_i - rho_exact| / rho0, and for the
+    ball ``r2_error`` = <r^2> / <r^2>_exact - 1 (positions alone); NaN at t = 0. Positions are
+    MDAnalysis's (the box shifted to the origin): the scene's centre is at half the box.
 
     Parameters
     ----------
     atomgroup : MDAnalysis.AtomGroup
     kernel : Lucy
-    thickness : float
-        The slab's initial thickness L (along x).
-    gamma, c0, rho0 : float
-        The polytrope's exponent, its sound speed and density at rest.
-    m : float
+    profile : callable
+        ``profile(x, t) -> (rho, v)`` at positions ``x`` (N, d) about the centre.
+    r2 : callable, optional
+        ``r2(t)``: the exact mass-weighted <r^2> (the ball).
+    c0, rho0, m : float
     """
 
     _analysis_algorithm_is_parallelizable = True
@@ -97,17 +156,18 @@ class SlabAnalysis(AnalysisBase):
         return ("serial", "multiprocessing", "dask")
 
     def _get_aggregator(self):
-        return ResultsGroup(lookup={k: ResultsGroup.ndarray_hstack for k in SLAB_SERIES})
+        return ResultsGroup(lookup={k: ResultsGroup.ndarray_hstack for k in self._keys})
 
-    def __init__(self, atomgroup, kernel, thickness: float, gamma: float, c0: float = 1.0,
-                 rho0: float = 1.0, m: float = 1.0, **kwargs):
+    def __init__(self, atomgroup, kernel, profile, r2=None, c0: float = 1.0, rho0: float = 1.0,
+                 m: float = 1.0, **kwargs):
         super().__init__(atomgroup.universe.trajectory, **kwargs)
         self._ag = atomgroup
-        self.kernel, self.thickness, self.gamma = kernel, float(thickness), float(gamma)
+        self.kernel, self.profile, self.r2 = kernel, profile, r2
         self.c0, self.rho0, self.m = float(c0), float(rho0), float(m)
+        self._keys = SLAB_SERIES + (BALL_SERIES if r2 is not None else ())
 
     def _prepare(self):
-        for k in SLAB_SERIES:
+        for k in self._keys:
             self.results[k] = np.full(self.n_frames, np.nan)
 
     def _single_frame(self):
@@ -119,21 +179,41 @@ class SlabAnalysis(AnalysisBase):
         x = np.asarray(self._ag.positions, dtype=np.float64)[:, :dim]
         v = np.asarray(self._ag.velocities, dtype=np.float64)[:, :dim]
         rho = particle_fields(x, v, box, self.kernel, self.m)["rho"]
-        xc = x[:, 0] - box[0] / 2.0
-        rho_x, u_x = slab_profile(xc, float(ts.time), self.thickness, self.gamma, self.c0,
-                                  self.rho0)
+        xc = x - box / 2.0
+        rho_x, v_x = self.profile(xc, float(ts.time))
         row = self._frame_index
         d = np.abs(rho - rho_x) / self.rho0
         self.results["rho_error"][row] = float(np.mean(d))
         self.results["rho_error_max"][row] = float(np.max(d))
-        self.results["u_error"][row] = float(np.mean(np.abs(v[:, 0] - u_x))) / self.c0
+        dv = v - v_x
+        self.results["u_error"][row] = float(np.mean(np.sqrt(np.sum(dv * dv, axis=1)))) / self.c0
+        if self.r2 is not None:
+            r2 = float(np.mean(np.sum(xc * xc, axis=1)))
+            self.results["r2_error"][row] = r2 / float(self.r2(float(ts.time))) - 1.0
 
 
-def analyze_slab(universe, scene) -> dict:
-    """:class:`SlabAnalysis` of a slab scene's dump: its series, by name."""
+def analyze_exact(universe, scene) -> tuple[dict, dict]:
+    """:class:`ExactAnalysis` of a slab or ball scene's dump: its series by name, and units."""
     eos = scene.eos
-    ana = SlabAnalysis(universe.atoms, scene.kernel, scene.side, float(eos.gamma), scene.c0,
-                       scene.rho0, scene.m)
-    ana.run()
-    return {k: ana.results[k] for k in SLAB_SERIES}
+    if scene.shape == "slab":
+        def profile(x, t):
+            rho, u = slab_profile(x[:, 0], t, float(scene.side), float(eos.gamma), scene.c0,
+                                  scene.rho0)
+            v = np.zeros_like(x)
+            v[:, 0] = u
+            return rho, v
 
+        r2, keys, units = None, SLAB_SERIES, SLAB_UNITS
+    else:
+        r0, dim = scene.ball_r0, scene.dim
+
+        def profile(x, t):
+            return ball_profile(x, t, r0, dim, scene.rho0, scene.c0)
+
+        def r2(t):
+            return ball_r2(t, r0, dim, scene.c0)
+
+        keys, units = SLAB_SERIES + BALL_SERIES, {**SLAB_UNITS, **BALL_UNITS}
+    ana = ExactAnalysis(universe.atoms, scene.kernel, profile, r2, scene.c0, scene.rho0, scene.m)
+    ana.run()
+    return {k: ana.results[k] for k in keys}, units

@@ -473,11 +473,11 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         ) from None
     series = {k: res[k] for k in SERIES}
     units = None
-    if scene.shape == "slab":  # the slab's own: its particles against the exact rarefaction
-        from .exact import SLAB_UNITS, analyze_slab
+    if scene.shape != "block":  # the slab's and the ball's own: against their exact solution
+        from .exact import analyze_exact
 
-        series.update(analyze_slab(universe, scene))
-        units = SLAB_UNITS
+        exact_series, units = analyze_exact(universe, scene)
+        series.update(exact_series)
     t2 = time.perf_counter()
     series["E_total_md"] = md.E_total
     attrs = {
@@ -491,9 +491,11 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         else f"none (NaN): {scene.eos.describe()} is not the {scene.dim}D ideal gas; the energies "
         "are the result",
     }
-    if scene.shape == "slab":
+    if scene.shape != "block":
         attrs["exact_rho_error_max"] = float(np.nanmax(series["rho_error"]))
         attrs["exact_u_error_max"] = float(np.nanmax(series["u_error"]))
+        if "r2_error" in series:
+            attrs["exact_r2_error_max"] = float(np.nanmax(np.abs(series["r2_error"])))
     attrs["wall_total"] = time.perf_counter() - t0
     path = write_results(run_dir / RESULTS_FILE, attrs, series, force=True, units=units)
     plot_entropy(series, run_dir / PLOT_FILE,
@@ -602,8 +604,11 @@ def error_report(attrs: dict) -> str:
     elif "pair_style" in attrs:
         parts.append(f"forces exact ({attrs['pair_style']})")
     if "exact_rho_error_max" in attrs:
-        parts.append(f"exact rarefaction: density {attrs['exact_rho_error_max']:.2g} rho0, "
-                     f"velocity {attrs['exact_u_error_max']:.2g} c0 (particle means)")
+        what = "rarefaction" if attrs.get("shape") == "slab" else "ball"
+        parts.append(f"exact {what}: density {attrs['exact_rho_error_max']:.2g} rho0, "
+                     f"velocity {attrs['exact_u_error_max']:.2g} c0 (particle means)"
+                     + (f", <r^2> {attrs['exact_r2_error_max']:.2g}"
+                        if "exact_r2_error_max" in attrs else ""))
     if "reversal_error" in attrs:
         parts.append(f"reversal {attrs['reversal_error']:.1e} over {attrs['reversal_steps']} steps")
     times = []

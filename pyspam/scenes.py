@@ -21,7 +21,7 @@ from .kernels import Lucy, check_finite, check_positive
 MAX_SIDE = 1024
 MAX_SIDE_3D = 128  # N = 128^3 = 2.1 million, with about 900 neighbours each at h = 6
 CELLS = ("square", "hex")
-SHAPES = ("block", "slab")
+SHAPES = ("block", "slab", "ball")
 
 
 def check_int(name: str, value, lo: int, hi: int | None = None) -> int:
@@ -136,11 +136,15 @@ class FreeExpansion(ReducedScene):
         are a pair potential; any other runs in LAMMPS as an embedded-atom system.
     gamma : float, optional
         The exponent of ``eos_name="polytrope"`` (> 1).
-    shape : {"block", "slab"}
+    shape : {"block", "slab", "ball"}
         ``"block"`` (default): the L x L (x L) block of the paper. ``"slab"``: a layer L thick
         along x and ``width`` lattice spacings across (periodic in y and z), at rest, in a box 2L
         long: two rarefaction fans into vacuum with an exact solution (:mod:`pyspam.exact`) until
-        ``exact_valid_until``; the default ``t_end`` is that time.
+        ``exact_valid_until``; the default ``t_end`` is that time. ``"ball"``: the exact
+        expanding ball of the ideal gas (gamma = 1 + 2/d) at rest, central density rho0: the
+        block's lattice points inside its inscribed ball, moved radially to the density
+        rho0 (1 - r^2/R0^2)^(d/2), in the block's (2L)^d box, exact until its edge comes
+        within h of the box's.
     width : int, optional
         The slab's periodic width in lattice spacings (default the smallest above 2h).
     dim : {2, 3}
@@ -187,17 +191,27 @@ class FreeExpansion(ReducedScene):
                  check_int("width", self.width, least, MAX_SIDE))
         elif self.width is not None:
             raise ParameterError("width", "left out unless the scene is the slab", self.width)
+        if self.shape == "ball" and self.cell != "square":
+            raise ParameterError("cell", "square for the ball", self.cell)
         for name in ("h", "dt"):
             set_(name, check_positive(name.replace("_", "-"), getattr(self, name)))
         self._check_units()
         eos = self.eos  # validates eos_name and gamma
+        if self.shape == "ball" and eos.ideal_gas_dim != self.dim:
+            raise ParameterError("eos", f"ideal for the ball (its exact solution needs gamma = "
+                                 f"1 + 2/d = {1 + 2 / self.dim:g})", self.eos_name)
+        if self.shape == "ball" and not self.exact_valid_until > 0:
+            least = math.floor(self.h / (1.0 - self.ball_r0 / self.side)) + 1
+            raise ParameterError("side", f"larger for the ball at h = {self.h:g} (its edge R0 = "
+                                 f"{self.ball_r0:.3g} must be more than h inside the box's half "
+                                 f"side; about {least} or more)", self.side)
         if self.t_end is None:  # the slab: as long as its exact solution holds
             set_("t_end", 2.0 if self.shape == "block" else self.exact_valid_until / self.tau)
         set_("t_end", check_positive("t-end", self.t_end))
-        if self.shape == "slab":  # at rest: its energy is the lattice's own
+        if self.shape != "block":  # at rest: its energy is the lattice's own
             if self.energy is not None:
-                raise ParameterError("energy", "left out for the slab (it starts at rest)",
-                                     self.energy)
+                raise ParameterError("energy", f"left out for the {self.shape} (it starts at "
+                                     "rest)", self.energy)
             set_("energy", self.initial_internal_energy() / self.n)
         elif self.energy is None:  # the gas at rest at rho0
             set_("energy", self.m * float(eos.energy_per_mass(self.rho0)))
@@ -251,11 +265,28 @@ class FreeExpansion(ReducedScene):
     def exact_valid_until(self) -> float:
         """The slab's exact solution holds until this time (:func:`pyspam.exact.slab_valid_until`);
         NaN for the block."""
-        if self.shape != "slab":
+        if self.shape == "block":
             return math.nan
+        if self.shape == "ball":  # R(t) + h reaches the half box: R^2 = R0^2 + d c0^2 t^2
+            gap = self.side - self.h
+            return math.sqrt(max(gap * gap - self.ball_r0**2, 0.0) / self.dim) / self.c0
         from .exact import slab_valid_until
 
         return slab_valid_until(float(self.side), float(self.eos.gamma), self.c0)
+
+    @property
+    def ball_r0(self) -> float:
+        """The ball's initial radius: N m = rho0 R0^d int_ball (1 - s^2)^(d/2)."""
+        from .exact import BALL_INTEGRAL
+
+        return (self.n * self.m / (self.rho0 * BALL_INTEGRAL[self.dim])) ** (1.0 / self.dim)
+
+    def _ball_points(self) -> np.ndarray:
+        """The block's lattice points strictly inside its inscribed ball (radius L/2)."""
+        g = np.arange(self.side) - (self.side - 1) / 2.0
+        grids = np.meshgrid(*([g] * self.dim), indexing="ij")
+        x = np.column_stack([q.ravel() for q in grids])
+        return x[np.sum(x * x, axis=1) < (self.side / 2.0) ** 2]
 
     @property
     def cell_side(self) -> float:
@@ -310,6 +341,10 @@ class FreeExpansion(ReducedScene):
     def lattice(self) -> np.ndarray:
         """Initial positions (N, 2), centred on the origin: a square lattice of spacing 1, or a
         triangular one of spacing a in a rhombus (lattice vectors a (1, 0), a (1/2, sqrt(3)/2))."""
+        if self.shape == "ball":
+            from .exact import ball_lattice
+
+            return ball_lattice(self._ball_points(), self.dim, self.ball_r0)
         if self.shape == "slab":
             axes = [np.arange(self.side) - (self.side - 1) / 2.0]
             axes += [np.arange(self.width) + 0.5 - self.width / 2.0] * (self.dim - 1)
@@ -331,6 +366,8 @@ class FreeExpansion(ReducedScene):
         """N: L^d for the block, L W^(d-1) for the slab."""
         if self.shape == "slab":
             return self.side * self.width ** (self.dim - 1)
+        if self.shape == "ball":
+            return len(self._ball_points())
         return self.side**self.dim
 
     def initial_internal_energy(self) -> float:
@@ -344,7 +381,7 @@ class FreeExpansion(ReducedScene):
         """Lattice positions and random velocities with total SPAM energy exactly N * energy (the
         slab: at rest)."""
         x = self.lattice()
-        if self.shape == "slab":
+        if self.shape != "block":
             return InitialState(x=x, v=np.zeros_like(x), box_lo=self.box_lo, box_hi=self.box_hi)
         rho = particle_fields(x - self.box_lo, np.zeros_like(x), self.box_extent, self.kernel,
                               self.m, self.tilt)["rho"]
@@ -361,7 +398,7 @@ class FreeExpansion(ReducedScene):
         args = {k: getattr(self, k) for k in ("side", "h", "dt", "t_end", "frames", "seed",
                                               "grid", "energy", "cell", "eos_name", "gamma",
                                               "dim", "shape", "width")}
-        if self.shape == "slab":
+        if self.shape != "block":
             args["energy"] = None  # the lattice's own, made again
         return args
 

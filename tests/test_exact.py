@@ -101,13 +101,101 @@ def test_slab_in_the_numpy_engine_and_eam(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args, needle", [
-    (["--scene", "ball"], "--scene must be one of block, slab"),
+    (["--scene", "cube"], "--scene must be one of block, slab, ball"),
     (["--scene", "slab", "--width", "8"], "--width must be an integer in [13,"),
     (["--scene", "slab", "--energy", "1"], "--energy must be left out for the slab"),
     (["--scene", "slab", "--cell", "hex"], "--cell must be square for the slab"),
     (["--width", "20"], "--width must be left out unless the scene is the slab"),
 ])
 def test_bad_slab_input(tmp_path, capsys, args, needle):
+    out = tmp_path / "run"
+    code, _, err = run_main(["expand", *args, "--out", out], capsys)
+    assert code == 2, err
+    assert needle in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_expanding_ball_solves_the_flow_equations(dim):
+    """rho = A0 (R0/R)^d (1 - r^2/R^2)^(d/2), u = r R'/R with R^2 = R0^2 + d c^2 t^2 satisfies
+    the radial continuity and momentum equations of P = K rho^gamma, gamma = 1 + 2/d,
+    K = c^2/gamma (A0 = 1), by central differences; and <r^2> = R^2 d/(2d + 2)."""
+    from pyspam.exact import ball_profile, ball_r2
+
+    gamma, k, r0, t = 1 + 2 / dim, 1 / (1 + 2 / dim), 10.0, 3.0
+    r = np.linspace(0.5, 9.0, 30)
+
+    def f(r_, t_):
+        x = np.zeros((len(r_), dim))
+        x[:, 0] = r_
+        rho, v = ball_profile(x, t_, r0, dim)
+        return rho, v[:, 0]
+
+    eps = 1e-5
+    rho, u = f(r, t)
+    drho_dt = (f(r, t + eps)[0] - f(r, t - eps)[0]) / (2 * eps)
+    du_dt = (f(r, t + eps)[1] - f(r, t - eps)[1]) / (2 * eps)
+    (rp, up), (rm, um) = f(r + eps, t), f(r - eps, t)
+    div = ((r + eps) ** (dim - 1) * rp * up - (r - eps) ** (dim - 1) * rm * um) / (2 * eps)
+    np.testing.assert_allclose(drho_dt + div / r ** (dim - 1), 0.0, atol=1e-8)
+    dp = k * (rp**gamma - rm**gamma) / (2 * eps)
+    np.testing.assert_allclose(du_dt + u * (up - um) / (2 * eps) + dp / rho, 0.0, atol=1e-8)
+    s = np.linspace(0, 1, 200001)  # <r^2> of the profile, by quadrature, at t = 0 (R = R0)
+    w = (1 - s**2) ** (dim / 2) * s ** (dim - 1)
+    assert np.trapezoid(w * (r0 * s) ** 2, s) / np.trapezoid(w, s) == \
+        pytest.approx(float(ball_r2(0.0, r0, dim)), rel=1e-6)
+
+
+def test_ball_lattice_has_the_exact_density():
+    """The radially moved lattice: N = the lattice points inside the inscribed ball, its SPAM
+    density follows rho0 (1 - r^2/R0^2) inside 0.7 R0 (the kernel smooths the edge), and its
+    <r^2> is R0^2 / 3 (2D) to 0.2 %."""
+    from pyspam.fields import particle_fields
+
+    s = FreeExpansion(shape="ball", side=48)
+    st = s.initial_state()
+    assert np.all(st.v == 0.0) and len(st.x) == s.n
+    rho = particle_fields(st.x - st.box_lo, st.v, st.box, s.kernel)["rho"]
+    r2 = np.sum(st.x**2, axis=1)
+    inner = r2 < (0.7 * s.ball_r0) ** 2
+    exact = 1.0 - r2 / s.ball_r0**2
+    assert np.max(np.abs(rho[inner] - exact[inner])) < 0.02
+    assert np.mean(r2) == pytest.approx(s.ball_r0**2 / 3, rel=2e-3)
+
+
+def test_ball_against_the_exact_solution(tmp_path, capsys):
+    """pyspam expand --scene ball: <r^2> of the positions follows R(t)^2 / 3 to 1 %, the density
+    error falls with resolution (L = 24 -> 48 by more than half), S_lag stays put (isentropic)."""
+    err = {}
+    for side in (24, 48):
+        out = tmp_path / f"L{side}"
+        code, stdout, e = run_main(["expand", "--scene", "ball", "--side", side, "--quiet",
+                                    "--out", out], capsys)
+        assert code == 0, e
+        assert "exact ball: density" in stdout
+        _, s = read_results(out / "results.h5")
+        assert np.nanmax(np.abs(s["r2_error"])) < 0.01
+        assert abs(s["S_lag"][-1] - s["S_lag"][0]) < 0.02
+        err[side] = s["rho_error"][-1]
+    assert err[48] < 0.5 * err[24]
+
+
+def test_ball_in_3d(tmp_path, capsys):
+    out = tmp_path / "ball3"
+    code, _, e = run_main(["expand", "--scene", "ball", "--dim", 3, "--side", 16, "--h", 3,
+                           "--quiet", "--out", out], capsys)
+    assert code == 0, e
+    attrs, s = read_results(out / "results.h5")
+    assert attrs["dim"] == 3 and attrs["shape"] == "ball"
+    assert np.nanmax(np.abs(s["r2_error"])) < 0.02 and s["rho_error"][-1] < 0.05
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--scene", "ball", "--eos", "polytrope", "--gamma", "1.4"], "--eos must be ideal for the ball"),
+    (["--scene", "ball", "--side", "16"], "--side must be larger for the ball"),
+    (["--scene", "ball", "--side", "48", "--energy", "1"], "--energy must be left out for the ball"),
+])
+def test_bad_ball_input(tmp_path, capsys, args, needle):
     out = tmp_path / "run"
     code, _, err = run_main(["expand", *args, "--out", out], capsys)
     assert code == 2, err
