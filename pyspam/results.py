@@ -21,9 +21,9 @@ import numpy as np
 
 from .errors import OutputExistsError
 
-UNITS = ("reduced (LAMMPS units lj, dimension 2): mass m = 1, length sqrt(m/rho0) = 1 (the initial "
-         "lattice spacing), time m/(D rho0), D = 1; energy m D^2 rho0; entropy per particle in units "
-         "of k")
+UNITS = ("reduced (LAMMPS units lj; dimension 2, or the dim attribute's): mass m = 1, length "
+         "sqrt(m/rho0) = 1 (the initial lattice spacing), time m/(D rho0), D = 1; energy "
+         "m D^2 rho0; entropy per particle in units of k")
 
 SERIES_UNITS = {
     "step": "1", "time": "m/(D rho0)", "t_over_tau": "1", "S_lab": "k per particle",
