@@ -154,3 +154,18 @@ def test_hex_vs_square(dirs):
     assert abs(res["hex"]["dS_lag_ln4"] - res["square"]["dS_lag_ln4"]) < 0.1
     assert abs(res["hex"]["t90"] - res["square"]["t90"]) < 0.1
     assert png_ok(dirs[1] / "hex_vs_square.png")
+
+
+def test_expansion_3d_quick(dirs):
+    """analysis/expansion_3d.py --quick (h = 3, 4; L = 8, 10): the 3D rise of S_lag is a good part
+    of ln 8 and grows with h, energies are conserved, and the decomposition adds up."""
+    run_script("expansion_3d.py", dirs)
+    res = load(dirs, "expansion_3d.json")
+    rows = res["rows"]
+    assert rows and all(r["N"] == r["side"] ** 3 for r in rows)
+    for r in rows:
+        assert 0.4 < r["dS_lag_ln8"] < 1.0, r
+        assert r["energy_error"] < 1e-4 and r["finite"]
+    by = {(r["h"], r["side"]): r["dS_lag_ln8"] for r in rows}
+    assert by[(4.0, 10)] > by[(3.0, 10)]
+    assert png_ok(dirs[1] / "expansion_3d.png")
