@@ -47,10 +47,14 @@ EXAMPLES = {
         "pyspam validate --dim 3                        # the 3D ideal gas, N = 1000"],
     "pyspam bench": [
         "pyspam bench stability --quick --out runs/stability",
-        "pyspam bench accuracy --quick --out runs/accuracy"],
+        "pyspam bench accuracy --quick --out runs/accuracy",
+        "pyspam bench exact --quick --out runs/exact"],
     "pyspam bench stability": [
         "pyspam bench stability --quick --out runs/stability   # about 10 s",
         "pyspam bench stability --out runs/stability-full"],
+    "pyspam bench exact": [
+        "pyspam bench exact --quick --out runs/exact       # two resolutions, seconds",
+        "pyspam bench exact --out docs/exact --force"],
     "pyspam bench accuracy": [
         "pyspam bench accuracy --quick --out runs/accuracy      # under two minutes",
         "pyspam bench accuracy --out docs/accuracy --force"],
@@ -230,6 +234,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .shear_cli import add_shear_parser
 
     add_accuracy_parser(bsub)
+    from .exact_study import add_exact_parser
+
+    add_exact_parser(bsub)
     add_shear_parser(sub)
     return p
 
@@ -271,7 +278,15 @@ def _run(args, command_line: str, argv) -> int:
         from .accuracy_report import accuracy_main
 
         return accuracy_main(args, command_line)
-    if args.command == "bench" and args.study == "stability":
+    if args.command == "bench" and args.study == "exact":
+        from .exact_study import format_orders, run_exact_study
+
+        res = run_exact_study(args.out, quick=args.quick, progress=_progress_lines(args),
+                              force=args.force)
+        print(format_orders(res["orders"]))
+        print(f"wrote exact.csv, exact_orders.csv, exact.json, exact.png in {res['out']} "
+              f"({res['wall_s']:.0f} s)")
+        return 0
         from .extremes import format_markdown, run_stability
 
         rows = run_stability(args.out, quick=args.quick, progress=_progress_lines(args))

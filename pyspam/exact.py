@@ -37,8 +37,9 @@ from MDAnalysis.analysis.results import ResultsGroup
 from .fields import particle_fields
 
 #: the slab analysis's series (per frame), beside :data:`pyspam.analysis.SERIES`
-SLAB_SERIES = ("rho_error", "u_error", "rho_error_max")
-SLAB_UNITS = {"rho_error": "rho0", "u_error": "c0", "rho_error_max": "rho0"}
+SLAB_SERIES = ("rho_error", "rho_error_rms", "rho_error_max", "u_error")
+SLAB_UNITS = {"rho_error": "rho0", "rho_error_rms": "rho0", "rho_error_max": "rho0",
+              "u_error": "c0"}
 
 
 def rarefaction(s, t: float, gamma: float, c0: float = 1.0, rho0: float = 1.0):
@@ -133,8 +134,9 @@ class ExactAnalysis(AnalysisBase):
     """A scene's particles against its exact solution, frame by frame.
 
     Per frame (t > 0): ``rho_error`` = mean_i |rho_i - rho_exact(x_i, t)| / rho0 with the SPAM
-    density rho_i (:func:`pyspam.fields.particle_fields`), ``u_error`` = mean_i |v_i -
-    v_exact(x_i, t)| / c0, ``rho_error_max`` the largest |rho_i - rho_exact| / rho0, and for the
+    density rho_i (:func:`pyspam.fields.particle_fields`; an L1 norm per particle),
+    ``rho_error_rms`` its root mean square (L2), ``rho_error_max`` the largest (Linf),
+    ``u_error`` = mean_i |v_i - v_exact(x_i, t)| / c0, and for the
     ball ``r2_error`` = <r^2> / <r^2>_exact - 1 (positions alone); NaN at t = 0. Positions are
     MDAnalysis's (the box shifted to the origin): the scene's centre is at half the box.
 
@@ -184,6 +186,7 @@ class ExactAnalysis(AnalysisBase):
         row = self._frame_index
         d = np.abs(rho - rho_x) / self.rho0
         self.results["rho_error"][row] = float(np.mean(d))
+        self.results["rho_error_rms"][row] = float(np.sqrt(np.mean(d * d)))
         self.results["rho_error_max"][row] = float(np.max(d))
         dv = v - v_x
         self.results["u_error"][row] = float(np.mean(np.sqrt(np.sum(dv * dv, axis=1)))) / self.c0

@@ -10,7 +10,8 @@ from helpers import run_main
 from pyspam import __version__, cli
 from pyspam.lammps_session import lammps_version
 
-COMMANDS = ["expand", "analyze", "validate", "shear", "bench stability", "bench accuracy"]
+COMMANDS = ["expand", "analyze", "validate", "shear", "bench stability", "bench accuracy",
+            "bench exact"]
 
 
 def test_pyspam_alone_lists_its_commands(capsys):

@@ -201,3 +201,29 @@ def test_bad_ball_input(tmp_path, capsys, args, needle):
     assert code == 2, err
     assert needle in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_bench_exact_quick(tmp_path, capsys):
+    """pyspam bench exact --quick: the study's files, errors that fall from the coarse to the fine
+    resolution (density L1 for both cases, the ball's radius and Lagrange-Jacobi residual), and
+    the slab's Linf error that does not (the front's density floor, docs/exact.md)."""
+    import csv
+    import json
+
+    out = tmp_path / "exact"
+    code, stdout, err = run_main(["bench", "exact", "--quick", "--out", out, "--quiet"], capsys)
+    assert code == 0, err
+    assert err == "" and "rho_L1" in stdout
+    for f in ("exact.csv", "exact_orders.csv", "exact.json", "exact.png"):
+        assert (out / f).stat().st_size > 0
+    rows = [r for r in csv.DictReader(open(out / "exact.csv")) if r["frame"] == "30"]
+    by = {(r["case"], int(r["L"])): {k: float(v) for k, v in r.items() if k not in ("case",)}
+          for r in rows}
+    assert by[("slab", 64)]["rho_L1"] < 0.7 * by[("slab", 32)]["rho_L1"]
+    assert by[("ball", 48)]["rho_L1"] < 0.5 * by[("ball", 24)]["rho_L1"]
+    assert abs(by[("ball", 48)]["R_error"]) < abs(by[("ball", 24)]["R_error"]) < 0.01
+    assert abs(by[("ball", 48)]["lj_residual"]) < 0.005
+    assert by[("slab", 64)]["rho_Linf"] > 0.05  # the front's floor: it does not converge
+    assert json.loads((out / "exact.json").read_text())["quick"] is True
+    code, _, err = run_main(["bench", "exact", "--quick", "--out", out], capsys)
+    assert code == 2 and "already holds a study" in err
