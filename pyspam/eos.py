@@ -95,6 +95,10 @@ class EquationOfState:
         """Sound speed :math:`c = \\sqrt{dP/d\\rho}`, shape of ``rho``."""
         raise NotImplementedError
 
+    #: the densities where the law holds, (low, high): every positive density for the laws here
+    #: (a LAMMPS table narrows it: :class:`pyspam.pair_spec.EamSpec` stops a run that leaves its)
+    density_range = (0.0, float("inf"))
+
     def internal_energy(self, rho, m: float = 1.0) -> float:
         """Total internal energy :math:`m \\sum_i e(\\rho_i)` of particles of mass ``m``."""
         return float(m) * float(np.sum(self.energy_per_mass(rho)))

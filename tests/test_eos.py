@@ -92,3 +92,24 @@ def test_frozen_and_base_class():
     assert isinstance(eos, EquationOfState)
     assert isinstance(Polytrope(1.0, 2.0), EquationOfState)
     assert hash(Polytrope(1.0, 2.0)) == hash(Polytrope(1.0, 2.0))
+
+
+@pytest.mark.parametrize("name, gamma, dim", [("ideal", None, 2), ("ideal", None, 3),
+                                              ("polytrope", 1.4, 2), ("isothermal", None, 2)])
+def test_named_gases_sound_speed_and_range(name, gamma, dim):
+    """make_eos: c^2 = dP/drho (central differences), c = 1 at rho0 = 1, u' = P/rho^2; the ideal
+    gas is gamma = 1 + 2/d (the paper's gas in 2D); every positive density is in range."""
+    from pyspam.eos import make_eos
+
+    eos = make_eos(name, dim=dim, gamma=gamma)
+    rho = np.linspace(0.2, 3.0, 15)
+    eps = 1e-6
+    dp = (eos.pressure(rho + eps) - eos.pressure(rho - eps)) / (2 * eps)
+    np.testing.assert_allclose(eos.sound_speed(rho) ** 2, dp, rtol=1e-7)
+    assert float(eos.sound_speed(1.0)) == pytest.approx(1.0, rel=1e-14)
+    assert eos.density_range == (0.0, float("inf"))
+    if name == "ideal":
+        assert eos.ideal_gas_dim == dim
+        assert isinstance(eos, IsomorphicIdealGas) == (dim == 2)
+    else:
+        assert eos.ideal_gas_dim is None
