@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
+
+import numpy as np
 
 from pyspam import cli
+from pyspam.results import read_results
 
 
 def run_cli(*args, cwd=None):
@@ -24,3 +28,18 @@ def run_main(argv, capsys):
         code = exc.code
     out, err = capsys.readouterr()
     return code, out, err
+
+
+def assert_identical_runs(out, whole) -> None:
+    """Two run directories hold the same series bit for bit and, if they dumped, the same
+    trajectory bytes: what a resumed run must give against the uninterrupted one."""
+    out, whole = Path(out), Path(whole)
+    _, a = read_results(out / "results.h5")
+    _, b = read_results(whole / "results.h5")
+    assert set(a) == set(b)
+    for key in b:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    dump = "trajectory.lammpstrj"
+    assert (out / dump).exists() == (whole / dump).exists()
+    if (whole / dump).exists():
+        assert (out / dump).read_bytes() == (whole / dump).read_bytes()

@@ -8,7 +8,7 @@ import signal
 import numpy as np
 import pytest
 
-from helpers import run_cli, run_main
+from helpers import assert_identical_runs, run_cli, run_main
 from pyspam.eos import make_eos
 from pyspam.errors import InstabilityError
 from pyspam.kernels import Lucy
@@ -165,12 +165,7 @@ def test_eam_run_resumes_bit_for_bit(tmp_path):
     assert proc.returncode == 130, err
     p = run_cli("expand", "--resume", out, "--quiet")
     assert p.returncode == 0, p.stderr
-    assert (out / "trajectory.lammpstrj").read_bytes() == \
-        (whole / "trajectory.lammpstrj").read_bytes()
-    _, a = read_results(out / "results.h5")
-    _, b = read_results(whole / "results.h5")
-    for key in b:
-        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert_identical_runs(out, whole)
 
 
 def test_eam_over_mpi_ranks_and_threads(tmp_path):

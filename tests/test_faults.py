@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from helpers import run_cli, run_main
+from helpers import assert_identical_runs, run_cli, run_main
 from pyspam.results import read_results
 
 RUN = ["--side", 40, "--t-end", 2.0, "--frames", 41, "--quiet"]
@@ -78,17 +78,13 @@ def test_interrupt_keeps_work_and_resume_is_identical(tmp_path, uninterrupted, e
     # resume: the same results as the uninterrupted run, bit for bit
     p = run_cli("expand", "--resume", out, "--quiet")
     assert p.returncode == 0, p.stderr
-    attrs, series = read_results(out / "results.h5")
-    whole_attrs, whole = read_results(uninterrupted[engine] / "results.h5")
+    attrs, _ = read_results(out / "results.h5")
     assert attrs["complete"] == 1 and attrs["resumed"] == 1
     # times are this session's; the MD time of all sessions is kept beside them
     assert 0 <= attrs["wall_md_setup"] and attrs["wall_md"] <= attrs["wall_total"]
     if engine == "lammps":
         assert attrs["wall_md_all_sessions"] > attrs["wall_md"]
-    for key in whole:
-        np.testing.assert_array_equal(series[key], whole[key], err_msg=key)
-    assert (out / "trajectory.lammpstrj").read_bytes() == \
-        (uninterrupted[engine] / "trajectory.lammpstrj").read_bytes()
+    assert_identical_runs(out, uninterrupted[engine])
 
 
 def test_same_seed_same_bits(tmp_path, uninterrupted):
@@ -150,9 +146,4 @@ def test_hex_cell_resume_is_identical(tmp_path):
     assert json.loads((out / "checkpoint.json").read_text())["positions_file"]
     p = run_cli("expand", "--resume", out, "--quiet")
     assert p.returncode == 0, p.stderr
-    assert (out / "trajectory.lammpstrj").read_bytes() == \
-        (whole / "trajectory.lammpstrj").read_bytes()
-    _, a = read_results(out / "results.h5")
-    _, b = read_results(whole / "results.h5")
-    for key in b:
-        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert_identical_runs(out, whole)

@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from helpers import run_cli, run_main
+from helpers import assert_identical_runs, run_cli, run_main
 from pyspam.results import read_results
 from pyspam.shear import Shear
 from pyspam.shear_engine import _lammps_run, chunk_ends, fluid_start
@@ -91,8 +91,7 @@ def test_interrupted_shear_keeps_samples_and_resumes_bit_for_bit(tmp_path, whole
     assert_same_run(out, whole)
     attrs = read_results(out / "results.h5")[0]
     assert 0 <= attrs["wall_md_setup"] and attrs["wall_md"] < attrs["wall_md_all_sessions"]
-    assert (out / "trajectory.lammpstrj").read_bytes() == \
-        (whole / "trajectory.lammpstrj").read_bytes()
+    assert_identical_runs(out, whole)
 
 
 def test_interrupted_melt_resumes_from_the_start(tmp_path, whole):
