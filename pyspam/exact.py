@@ -137,7 +137,8 @@ class ExactAnalysis(AnalysisBase):
     density rho_i (:func:`pyspam.fields.particle_fields`; an L1 norm per particle),
     ``rho_error_rms`` its root mean square (L2), ``rho_error_max`` the largest (Linf),
     ``u_error`` = mean_i |v_i - v_exact(x_i, t)| / c0, and for the
-    ball ``r2_error`` = <r^2> / <r^2>_exact - 1 (positions alone); NaN at t = 0. Positions are
+    ball ``r2_error`` = <r^2> / <r^2>_exact - 1 (positions alone); NaN at t = 0 and after
+    ``valid_until``, where the solution no longer holds (a longer run is not compared). Positions are
     MDAnalysis's (the box shifted to the origin): the scene's centre is at half the box.
 
     Parameters
@@ -161,9 +162,10 @@ class ExactAnalysis(AnalysisBase):
         return ResultsGroup(lookup={k: ResultsGroup.ndarray_hstack for k in self._keys})
 
     def __init__(self, atomgroup, kernel, profile, r2=None, c0: float = 1.0, rho0: float = 1.0,
-                 m: float = 1.0, **kwargs):
+                 m: float = 1.0, valid_until: float = float("inf"), **kwargs):
         super().__init__(atomgroup.universe.trajectory, **kwargs)
         self._ag = atomgroup
+        self.valid_until = float(valid_until)
         self.kernel, self.profile, self.r2 = kernel, profile, r2
         self.c0, self.rho0, self.m = float(c0), float(rho0), float(m)
         self._keys = SLAB_SERIES + (BALL_SERIES if r2 is not None else ())
@@ -174,7 +176,7 @@ class ExactAnalysis(AnalysisBase):
 
     def _single_frame(self):
         ts = self._ts
-        if not ts.time > 0.0:
+        if not 0.0 < ts.time <= self.valid_until:  # outside the solution's window
             return
         dim = self.kernel.dim
         box = np.asarray(ts.dimensions[:dim], dtype=np.float64)
@@ -217,6 +219,7 @@ def analyze_exact(universe, scene) -> tuple[dict, dict]:
             return ball_r2(t, r0, dim, scene.c0)
 
         keys, units = SLAB_SERIES + BALL_SERIES, {**SLAB_UNITS, **BALL_UNITS}
-    ana = ExactAnalysis(universe.atoms, scene.kernel, profile, r2, scene.c0, scene.rho0, scene.m)
+    ana = ExactAnalysis(universe.atoms, scene.kernel, profile, r2, scene.c0, scene.rho0, scene.m,
+                        valid_until=scene.exact_compared_until)
     ana.run()
     return {k: ana.results[k] for k in keys}, units

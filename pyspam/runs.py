@@ -492,6 +492,9 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         "are the result",
     }
     if scene.shape != "block":
+        beyond = series["time"] > scene.exact_compared_until
+        attrs["exact_frames_compared"] = int(np.count_nonzero(np.isfinite(series["rho_error"])))
+        attrs["exact_frames_beyond_window"] = int(np.count_nonzero(beyond))
         attrs["exact_rho_error_max"] = float(np.nanmax(series["rho_error"]))
         attrs["exact_u_error_max"] = float(np.nanmax(series["u_error"]))
         if "r2_error" in series:
@@ -608,7 +611,9 @@ def error_report(attrs: dict) -> str:
         parts.append(f"exact {what}: density {attrs['exact_rho_error_max']:.2g} rho0, "
                      f"velocity {attrs['exact_u_error_max']:.2g} c0 (particle means)"
                      + (f", <r^2> {attrs['exact_r2_error_max']:.2g}"
-                        if "exact_r2_error_max" in attrs else ""))
+                        if "exact_r2_error_max" in attrs else "")
+                     + (f"; {attrs['exact_frames_beyond_window']} frames past its window not "
+                        "compared" if attrs.get("exact_frames_beyond_window") else ""))
     if "reversal_error" in attrs:
         parts.append(f"reversal {attrs['reversal_error']:.1e} over {attrs['reversal_steps']} steps")
     times = []

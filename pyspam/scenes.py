@@ -275,6 +275,12 @@ class FreeExpansion(ReducedScene):
         return slab_valid_until(float(self.side), float(self.eos.gamma), self.c0)
 
     @property
+    def exact_compared_until(self) -> float:
+        """The frames compared with the exact solution: those up to its window's end (an exact
+        scene's frame interval is never rounded up past t_end, by default the window's end)."""
+        return self.exact_valid_until * (1.0 + 1e-9)
+
+    @property
     def ball_r0(self) -> float:
         """The ball's initial radius: N m = rho0 R0^d int_ball (1 - s^2)^(d/2)."""
         from .exact import BALL_INTEGRAL
@@ -310,7 +316,11 @@ class FreeExpansion(ReducedScene):
     @property
     def dump_every(self) -> int:
         """Steps between frames: t_end spread over ``frames - 1`` equal intervals, rounded."""
-        return int(round(self.t_end * self.tau / self.dt / (self.frames - 1)))
+        steps = self.t_end * self.tau / self.dt / (self.frames - 1)
+        if self.shape != "block" and round(steps) > steps * (1.0 + 1e-12):
+            # an exact scene: never past t_end (by default the solution's window) by rounding up
+            return int(math.floor(steps))
+        return int(round(steps))
 
     @property
     def steps(self) -> int:

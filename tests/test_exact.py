@@ -227,3 +227,20 @@ def test_bench_exact_quick(tmp_path, capsys):
     assert json.loads((out / "exact.json").read_text())["quick"] is True
     code, _, err = run_main(["bench", "exact", "--quick", "--out", out], capsys)
     assert code == 2 and "already holds a study" in err
+
+
+def test_slab_run_past_its_window_is_not_compared(tmp_path, capsys):
+    """A slab run twice as long as its exact solution holds: the frames past the window get no
+    error (NaN), the count is recorded and said in the run's one-line report."""
+    out = tmp_path / "long"
+    code, stdout, err = run_main(["expand", "--scene", "slab", "--side", 32, "--t-end", 0.25,
+                                  "--frames", 11, "--quiet", "--out", out], capsys)
+    assert code == 0, err
+    attrs, s = read_results(out / "results.h5")
+    late = ~np.isfinite(s["rho_error"])
+    late[0] = False  # t = 0: no fan yet
+    assert np.all(s["time"][late] > attrs["exact_valid_until"])
+    assert 0 < np.count_nonzero(late) < len(late) - 1
+    assert np.all(s["time"][1:][~late[1:]] <= attrs["exact_valid_until"] * 1.1)
+    assert attrs["exact_frames_beyond_window"] == np.count_nonzero(late)
+    assert f"{np.count_nonzero(late)} frames past its window not compared" in stdout
