@@ -204,9 +204,8 @@ class SPAMAnalysis(AnalysisBase):
     def __init__(self, atomgroup, kernel: Lucy, m: float = 1.0, eos: EquationOfState | None = None,
                  grid_spacing: float | None = 1.0, tau: float | None = None, **kwargs):
         super().__init__(atomgroup.universe.trajectory, **kwargs)
-        if getattr(kernel, "dim", 2) not in (2, 3):
-            raise ParameterError("kernel", "a 2D or 3D kernel (the analysis is of 2D or 3D "
-                                 "frames)", getattr(kernel, "dim", None))
+        if getattr(kernel, "dim", 2) not in (1, 2, 3):
+            raise ParameterError("kernel", "a 1D, 2D or 3D kernel", getattr(kernel, "dim", None))
         self._ag = atomgroup
         self.kernel, self.m, self.eos = kernel, m, default_eos(m, eos)
         self.grid_spacing, self.tau = grid_spacing, tau
@@ -229,6 +228,8 @@ class SPAMAnalysis(AnalysisBase):
         tilt = 0.0 if gamma == 90.0 else b * math.cos(g)
         if self.kernel.dim == 3:
             box = (a, b, c)
+        elif self.kernel.dim == 1:
+            box = (a,)
         q = frame_quantities(x, v, box, self.kernel, self.m, self.eos, self.grid_spacing, tilt)
         row = self._frame_index
         for k, val in q.items():

@@ -148,9 +148,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--width", type=integer, default=None, metavar="W",
                    help="the slab's periodic width in lattice spacings (default the smallest "
                    "above 2h)")
-    e.add_argument("--dim", type=integer, default=2, metavar="2|3",
+    e.add_argument("--dim", type=integer, default=2, metavar="1|2|3",
                    help="dimension (default 2); 3 runs an L^3 cube in a (2L)^3 box, the ideal gas "
-                   "P ~ rho^(5/3) by default (embedded-atom in LAMMPS)")
+                   "P ~ rho^(5/3) by default (embedded-atom in LAMMPS); 1 is a slab in the numpy "
+                   "engine")
     e.add_argument("--cell", default="square", metavar="square|hex",
                    help="periodic cell: square (default) or hex, a 60-degree rhombus whose images "
                    "form a hexagonal lattice (paper Sec. IV)")

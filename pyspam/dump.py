@@ -27,9 +27,10 @@ def write_frame(fh, step: int, box_lo, box_hi, x, v, ids=None, tilt: float = 0.0
         MD step number of the frame.
     box_lo, box_hi : array_like, shape (2,)
         Lower and upper box bounds in x and y (lattice spacings).
-    x, v : ndarray, shape (N, 2) or (N, 3)
-        Positions (lattice spacings) and velocities (lattice spacing per time unit); in 2D the z
-        columns are written as 0 and the z bounds as :data:`Z_BOUNDS`, as LAMMPS does.
+    x, v : ndarray, shape (N, d), d = 1, 2 or 3
+        Positions (lattice spacings) and velocities (lattice spacing per time unit); the columns
+        a lower dimension lacks are written as 0 and their bounds as :data:`Z_BOUNDS`, as LAMMPS
+        does for z in 2D (1D systems are the numpy engine's only).
     ids : ndarray of int, shape (N,), optional
         Atom ids; default ``1..N`` in row order. Rows are written sorted by id.
     tilt : float, optional
@@ -40,9 +41,9 @@ def write_frame(fh, step: int, box_lo, box_hi, x, v, ids=None, tilt: float = 0.0
     v = np.asarray(v, dtype=np.float64)
     n = x.shape[0]
     dim = x.shape[1] if x.ndim == 2 else 0
-    if dim not in (2, 3) or v.shape != x.shape or len(box_lo) != dim:
-        raise ValueError(f"x and v must have shape (N, 2) or (N, 3) and the box as many bounds, "
-                         f"got {x.shape}, {v.shape} and {len(box_lo)} bounds")
+    if dim not in (1, 2, 3) or v.shape != x.shape or len(box_lo) != dim:
+        raise ValueError(f"x and v must have shape (N, d), d = 1, 2 or 3, and the box as many "
+                         f"bounds, got {x.shape}, {v.shape} and {len(box_lo)} bounds")
     ids = np.arange(1, n + 1) if ids is None else np.asarray(ids)
     order = np.argsort(ids, kind="stable")
     fh.write(f"ITEM: TIMESTEP\n{int(step)}\nITEM: NUMBER OF ATOMS\n{n}\n")
@@ -51,7 +52,7 @@ def write_frame(fh, step: int, box_lo, box_hi, x, v, ids=None, tilt: float = 0.0
         fh.write("ITEM: BOX BOUNDS pp pp pp\n")
         for lo, hi in zip(box_lo, box_hi):
             fh.write(f"{float(lo):.17g} {float(hi):.17g}\n")
-        if dim == 2:
+        for _ in range(3 - dim):  # the empty directions of a 1D or 2D system, as LAMMPS's 2D
             fh.write(f"{Z_BOUNDS[0]:.17g} {Z_BOUNDS[1]:.17g}\n")
     else:  # LAMMPS's triclinic header: x bounds of the whole cell, then xy, xz = yz = 0
         (xlo, ylo), (xhi, yhi) = box_lo, box_hi

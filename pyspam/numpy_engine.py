@@ -421,7 +421,7 @@ def run(
     e0 = internal[0] + kinetic[0]
     check_every = max(1, min(dump_every, 10))
     if v_max is None:
-        v_max = max(float(np.max(np.hypot(v0[:, 0], v0[:, 1]))), math.sqrt(2.0))
+        v_max = max(float(np.max(np.sqrt(np.sum(v0 * v0, axis=1)))), math.sqrt(2.0))
 
     def guard(state: State) -> None:
         e = force.energy(state.x, state.v).total if np.all(np.isfinite(state.x)) else math.nan

@@ -407,6 +407,8 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
                 "oversubscribe": bool(oversubscribe)}
     if engine == "numpy" and scene.cell == "hex":
         check_numpy_hex(scene)
+    if engine == "lammps" and scene.dim == 1:
+        raise ParameterError("engine", "numpy in 1D (LAMMPS runs 2D and 3D systems)", engine)
     reversal = check_int("reversal", reversal, 0)
     t0 = time.perf_counter()
     if pair == "eam" and engine == "lammps" and not resume:  # a table too coarse: refused first

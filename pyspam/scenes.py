@@ -174,9 +174,12 @@ class FreeExpansion(ReducedScene):
 
     def __post_init__(self):
         set_ = lambda k, val: object.__setattr__(self, k, val)  # noqa: E731 (frozen dataclass)
-        if self.dim not in (2, 3) or isinstance(self.dim, bool):
-            raise ParameterError("dim", "2 or 3", self.dim)
-        set_("side", check_int("side", self.side, 1, MAX_SIDE if self.dim == 2 else MAX_SIDE_3D))
+        if self.dim not in (1, 2, 3) or isinstance(self.dim, bool):
+            raise ParameterError("dim", "1, 2 or 3", self.dim)
+        if self.dim == 1 and self.shape != "slab":
+            raise ParameterError("dim", "2 or 3 unless the scene is the slab (1D is a slab)",
+                                 self.dim)
+        set_("side", check_int("side", self.side, 1, MAX_SIDE_3D if self.dim == 3 else MAX_SIDE))
         if self.cell not in CELLS:
             raise ParameterError("cell", f"one of {', '.join(CELLS)}", self.cell)
         if self.dim == 3 and self.cell != "square":

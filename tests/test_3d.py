@@ -127,7 +127,8 @@ def test_pyspam_expand_dim3_lammps_against_numpy(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args, needle", [
-    (["--dim", "4"], "--dim must be 2 or 3"),
+    (["--dim", "4"], "--dim must be 1, 2 or 3"),
+    (["--dim", "1"], "--dim must be 2 or 3 unless the scene is the slab"),
     (["--dim", "3", "--cell", "hex"], "--cell must be square in 3D"),
     (["--dim", "3", "--side", "6"], "--side must be larger than h = 6"),
     (["--dim", "3", "--side", "8", "--pair", "table"], "--pair must be eam"),

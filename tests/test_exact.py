@@ -244,3 +244,32 @@ def test_slab_run_past_its_window_is_not_compared(tmp_path, capsys):
     assert np.all(s["time"][1:][~late[1:]] <= attrs["exact_valid_until"] * 1.1)
     assert attrs["exact_frames_beyond_window"] == np.count_nonzero(late)
     assert f"{np.count_nonzero(late)} frames past its window not compared" in stdout
+
+
+def test_true_1d_slab_in_the_numpy_engine(tmp_path, capsys):
+    """--dim 1 --scene slab --engine numpy: the 1D ideal gas (gamma = 3) against its exact
+    rarefaction (error falling with L), isentropic, and the front's floor is the self term
+    itself: no particle is less dense than m w(0) = 5/(4h) (a lone particle); LAMMPS is refused."""
+    from pyspam.analysis import open_dump
+    from pyspam.fields import particle_fields
+
+    err = {}
+    for side in (64, 256):
+        out = tmp_path / f"L{side}"
+        code, _, e = run_main(["expand", "--dim", 1, "--scene", "slab", "--side", side,
+                               "--engine", "numpy", "--quiet", "--out", out], capsys)
+        assert code == 0, e
+        attrs, s = read_results(out / "results.h5")
+        assert attrs["dim"] == 1 and attrs["N"] == side and attrs["eos_gamma"] == 3.0
+        assert abs(s["S_lag"][-1] - s["S_lag"][0]) < 0.01
+        err[side] = s["rho_error"][-1]
+    assert err[256] < 0.5 * err[64] and err[256] < 0.012
+    scene = FreeExpansion(dim=1, shape="slab", side=256)
+    u = open_dump(tmp_path / "L256" / "trajectory.lammpstrj", dt=scene.dt)
+    u.trajectory[-1]
+    x = u.atoms.positions.astype(float)[:, :1]
+    rho = particle_fields(x, np.zeros_like(x), scene.box_extent, scene.kernel)["rho"]
+    assert rho.min() == pytest.approx(scene.kernel.w0, rel=1e-6)  # lone front particles
+    code, _, e = run_main(["expand", "--dim", 1, "--scene", "slab", "--out", tmp_path / "x"],
+                          capsys)
+    assert code == 2 and "--engine must be numpy in 1D" in e

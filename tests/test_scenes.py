@@ -73,7 +73,7 @@ def test_frames_evenly_spaced_through_t_end():
     ({"grid": 1000.0}, "grid must be a spacing in"),
     ({"energy": math.nan}, "energy must be a finite number"),
     ({"energy": math.inf}, "energy must be a finite number"),
-    ({"dim": 4}, "dim must be 2 or 3"),
+    ({"dim": 4}, "dim must be 1, 2 or 3"),
     ({"dim": 3, "cell": "hex"}, "cell must be square in 3D"),
     ({"dim": 3, "side": 200}, "side must be an integer in [1, 128]"),
     ({"eos_name": "vdw"}, "eos must be one of ideal, polytrope, isothermal"),
