@@ -37,9 +37,9 @@ from MDAnalysis.analysis.results import ResultsGroup
 from .fields import particle_fields
 
 #: the slab analysis's series (per frame), beside :data:`pyspam.analysis.SERIES`
-SLAB_SERIES = ("rho_error", "rho_error_rms", "rho_error_max", "u_error")
+SLAB_SERIES = ("rho_error", "rho_error_rms", "rho_error_max", "u_error", "rho_smooth_error")
 SLAB_UNITS = {"rho_error": "rho0", "rho_error_rms": "rho0", "rho_error_max": "rho0",
-              "u_error": "c0"}
+              "u_error": "c0", "rho_smooth_error": "rho0"}
 
 
 def rarefaction(s, t: float, gamma: float, c0: float = 1.0, rho0: float = 1.0):
@@ -130,13 +130,43 @@ def ball_lattice(points, dim: int, r0: float) -> np.ndarray:
     return points * scale[:, None]
 
 
+def line_kernel(kernel, s):
+    """Lucy's weight integrated over the directions a slab is uniform in: W1(s) = int w(|(s, y)|)
+    dy (2D) or int w(|(s, y, z)|) dy dz (3D), w itself in 1D; it smooths a profile rho(x) into
+    the SPAM density of that continuum, rho_bar(x) = int rho(x') W1(x - x') dx'."""
+    s = np.abs(np.asarray(s, dtype=np.float64))
+    if kernel.dim == 1:
+        return kernel.w(s)
+    h = kernel.h
+    q = np.linspace(0.0, h, 4001)  # the transverse radius (2D: |y|, 3D: sqrt(y^2 + z^2))
+    r = np.sqrt(s[..., None] ** 2 + q**2)
+    weight = 2.0 * np.ones_like(q) if kernel.dim == 2 else 2.0 * np.pi * q
+    return np.trapezoid(kernel.w(r) * weight, q, axis=-1)
+
+
+def smoothed_slab_profile(x, t: float, thickness: float, gamma: float, kernel, c0: float = 1.0,
+                          rho0: float = 1.0):
+    """The exact slab density smoothed by Lucy's kernel as the particles' SPAM density smooths it:
+    what a perfect particle representation of the exact flow would give at ``x``."""
+    x = np.asarray(x, dtype=np.float64)
+    ds = kernel.h / 200.0
+    offsets = np.arange(-kernel.h, kernel.h + 0.5 * ds, ds)
+    w1 = line_kernel(kernel, offsets)
+    w1 /= np.sum(w1) * ds  # the quadrature's own normalisation: a uniform state stays uniform
+    rho = slab_profile((x[:, None] - offsets[None, :]).ravel(), t, thickness, gamma, c0,
+                       rho0)[0].reshape(len(x), len(offsets))
+    return rho @ w1 * ds
+
+
 class ExactAnalysis(AnalysisBase):
     """A scene's particles against its exact solution, frame by frame.
 
     Per frame (t > 0): ``rho_error`` = mean_i |rho_i - rho_exact(x_i, t)| / rho0 with the SPAM
     density rho_i (:func:`pyspam.fields.particle_fields`; an L1 norm per particle),
     ``rho_error_rms`` its root mean square (L2), ``rho_error_max`` the largest (Linf),
-    ``u_error`` = mean_i |v_i - v_exact(x_i, t)| / c0, and for the
+    ``u_error`` = mean_i |v_i - v_exact(x_i, t)| / c0, for the slab ``rho_smooth_error``, the L1
+    against the exact profile smoothed by the kernel (:func:`smoothed_slab_profile`: what a
+    perfect particle representation of the exact flow would have), and for the
     ball ``r2_error`` = <r^2> / <r^2>_exact - 1 (positions alone); NaN at t = 0 and after
     ``valid_until``, where the solution no longer holds (a longer run is not compared). Positions are
     MDAnalysis's (the box shifted to the origin): the scene's centre is at half the box.
@@ -162,13 +192,15 @@ class ExactAnalysis(AnalysisBase):
         return ResultsGroup(lookup={k: ResultsGroup.ndarray_hstack for k in self._keys})
 
     def __init__(self, atomgroup, kernel, profile, r2=None, c0: float = 1.0, rho0: float = 1.0,
-                 m: float = 1.0, valid_until: float = float("inf"), **kwargs):
+                 m: float = 1.0, valid_until: float = float("inf"), smoothed=None, **kwargs):
         super().__init__(atomgroup.universe.trajectory, **kwargs)
         self._ag = atomgroup
+        self.smoothed = smoothed
         self.valid_until = float(valid_until)
         self.kernel, self.profile, self.r2 = kernel, profile, r2
         self.c0, self.rho0, self.m = float(c0), float(rho0), float(m)
-        self._keys = SLAB_SERIES + (BALL_SERIES if r2 is not None else ())
+        self._keys = tuple(k for k in SLAB_SERIES if smoothed is not None
+                           or k != "rho_smooth_error") + (BALL_SERIES if r2 is not None else ())
 
     def _prepare(self):
         for k in self._keys:
@@ -192,6 +224,9 @@ class ExactAnalysis(AnalysisBase):
         self.results["rho_error_max"][row] = float(np.max(d))
         dv = v - v_x
         self.results["u_error"][row] = float(np.mean(np.sqrt(np.sum(dv * dv, axis=1)))) / self.c0
+        if self.smoothed is not None:
+            rho_bar = self.smoothed(xc, float(ts.time))
+            self.results["rho_smooth_error"][row] = float(np.mean(np.abs(rho - rho_bar))) / self.rho0
         if self.r2 is not None:
             r2 = float(np.mean(np.sum(xc * xc, axis=1)))
             self.results["r2_error"][row] = r2 / float(self.r2(float(ts.time))) - 1.0
@@ -208,6 +243,10 @@ def analyze_exact(universe, scene) -> tuple[dict, dict]:
             v[:, 0] = u
             return rho, v
 
+        def smoothed(x, t):
+            return smoothed_slab_profile(x[:, 0], t, float(scene.side), float(eos.gamma),
+                                         scene.kernel, scene.c0, scene.rho0)
+
         r2, keys, units = None, SLAB_SERIES, SLAB_UNITS
     else:
         r0, dim = scene.ball_r0, scene.dim
@@ -218,8 +257,10 @@ def analyze_exact(universe, scene) -> tuple[dict, dict]:
         def r2(t):
             return ball_r2(t, r0, dim, scene.c0)
 
-        keys, units = SLAB_SERIES + BALL_SERIES, {**SLAB_UNITS, **BALL_UNITS}
+        smoothed = None
+        keys = tuple(k for k in SLAB_SERIES if k != "rho_smooth_error") + BALL_SERIES
+        units = {k: u for k, u in {**SLAB_UNITS, **BALL_UNITS}.items() if k in keys}
     ana = ExactAnalysis(universe.atoms, scene.kernel, profile, r2, scene.c0, scene.rho0, scene.m,
-                        valid_until=scene.exact_compared_until)
+                        valid_until=scene.exact_compared_until, smoothed=smoothed)
     ana.run()
     return {k: ana.results[k] for k in keys}, units

@@ -13,6 +13,9 @@ Two exact scenes (:mod:`pyspam.exact`), each run at several resolutions L at h =
   Lagrange-Jacobi residual (I(t) - I(0) - I'(0) t - E t^2) / I(t) with I = sum m r^2 / 2 and E the
   run's total SPAM energy (an identity of the continuum for gamma = 1 + 2/d in free space).
 
+A third case, ``slab-h``, holds N fixed (L = 128, width 17) and changes h: the order in h at
+fixed N. The slab's density is also compared with the exact profile smoothed by the kernel
+(``rho_smooth_L1``: what a perfect particle representation of the exact flow would have).
 Orders are least-squares slopes of log(error) against log(h/L). Writes ``exact.csv`` (one row per
 run and time), ``exact_orders.csv``, ``exact.json`` and ``exact.png``.
 """
@@ -35,8 +38,10 @@ H = 6.0
 FRAMES = 31  # frames 10, 20, 30 are t_valid/3, 2 t_valid/3, t_valid
 TIMES = (10, 20, 30)
 OUTPUTS = ("exact.csv", "exact_orders.csv", "exact.json", "exact.png")
-COLUMNS = ("case", "L", "N", "h_over_L", "frame", "t", "t_over_valid", "rho_L1", "rho_L2",
-           "rho_Linf", "u_L1", "R_error", "lj_residual")
+COLUMNS = ("case", "L", "h", "N", "h_over_L", "frame", "t", "t_over_valid", "rho_L1", "rho_L2",
+           "rho_Linf", "u_L1", "rho_smooth_L1", "R_error", "lj_residual")
+#: the kernel ranges of the slab at fixed N (L = 128, width 17 > 2 h for all of them)
+H_SWEEP, QUICK_H_SWEEP, H_SWEEP_SIDE, H_SWEEP_WIDTH = (3.0, 4.0, 6.0, 8.0), (4.0, 6.0), 128, 17
 
 
 def _order(x, y) -> float:
@@ -85,11 +90,12 @@ def run_exact_study(out, quick: bool = False, progress=print, *, force: bool = F
         rep = expand(scene, out / "runs" / f"slab-L{side}", force=True)
         s = rep.series
         for k in TIMES:
-            rows.append({"case": "slab", "L": side, "N": scene.n, "h_over_L": H / side,
+            rows.append({"case": "slab", "L": side, "h": H, "N": scene.n, "h_over_L": H / side,
                          "frame": k, "t": float(s["time"][k]),
                          "t_over_valid": float(s["time"][k]) / scene.exact_valid_until,
                          "rho_L1": float(s["rho_error"][k]), "rho_L2": float(s["rho_error_rms"][k]),
                          "rho_Linf": float(s["rho_error_max"][k]), "u_L1": float(s["u_error"][k]),
+                         "rho_smooth_L1": float(s["rho_smooth_error"][k]),
                          "R_error": math.nan, "lj_residual": math.nan})
         if side == slab_sides[-1]:  # the collapse onto one curve of xi
             frames = _positions(rep.run_dir, scene.dt)
@@ -115,17 +121,31 @@ def run_exact_study(out, quick: bool = False, progress=print, *, force: bool = F
             r2 = float(np.mean(np.sum(x * x, axis=1)))
             big_r = math.sqrt(r2 * (2 * 2 + 2) / 2)
             inertia = 0.5 * float(np.sum(x * x))
-            rows.append({"case": "ball", "L": side, "N": scene.n, "h_over_L": H / side,
+            rows.append({"case": "ball", "L": side, "h": H, "N": scene.n, "h_over_L": H / side,
                          "frame": k, "t": t, "t_over_valid": t / scene.exact_valid_until,
                          "rho_L1": float(s["rho_error"][k]), "rho_L2": float(s["rho_error_rms"][k]),
                          "rho_Linf": float(s["rho_error_max"][k]), "u_L1": float(s["u_error"][k]),
-                         "R_error": big_r / float(ball_radius(t, scene.ball_r0, 2, scene.c0)) - 1,
+                         "rho_smooth_L1": math.nan, "R_error": big_r / float(ball_radius(t, scene.ball_r0, 2, scene.c0)) - 1,
                          "lj_residual": (inertia - i0 - i1 * t - energy * t * t) / inertia})
+    for h in (QUICK_H_SWEEP if quick else H_SWEEP):  # the slab at fixed N, h changing
+        scene = FreeExpansion(shape="slab", side=H_SWEEP_SIDE, h=h, width=H_SWEEP_WIDTH,
+                              frames=FRAMES)
+        progress(f"slab L = {H_SWEEP_SIDE}, h = {h:g} (N = {scene.n}) ...")
+        s = expand(scene, out / "runs" / f"slab-h{h:g}", force=True).series
+        k = TIMES[-1]
+        rows.append({"case": "slab-h", "L": H_SWEEP_SIDE, "h": h, "N": scene.n,
+                     "h_over_L": h / H_SWEEP_SIDE, "frame": k, "t": float(s["time"][k]),
+                     "t_over_valid": float(s["time"][k]) / scene.exact_valid_until,
+                     "rho_L1": float(s["rho_error"][k]), "rho_L2": float(s["rho_error_rms"][k]),
+                     "rho_Linf": float(s["rho_error_max"][k]), "u_L1": float(s["u_error"][k]),
+                     "rho_smooth_L1": float(s["rho_smooth_error"][k]), "R_error": math.nan,
+                     "lj_residual": math.nan})
     orders = []
-    for case in ("slab", "ball"):
+    for case in ("slab", "ball", "slab-h"):
         last = [r for r in rows if r["case"] == case and r["frame"] == TIMES[-1]]
         hl = [r["h_over_L"] for r in last]
-        for key in ("rho_L1", "rho_L2", "rho_Linf", "u_L1", "R_error", "lj_residual"):
+        for key in ("rho_L1", "rho_L2", "rho_Linf", "u_L1", "rho_smooth_L1", "R_error",
+                    "lj_residual"):
             errs = [abs(r[key]) for r in last]
             if all(math.isnan(e) for e in errs):
                 continue
@@ -158,7 +178,8 @@ def run_exact_study(out, quick: bool = False, progress=print, *, force: bool = F
     ax.set_ylabel(r"$\rho / \rho_0$")
     ax.set_title(f"slab L = {slab_sides[-1]}, h = {H:g}: collapse", fontsize=9)
     ax.legend(fontsize=7, frameon=False, markerscale=5)
-    for ax, case, keys in ((axes[1], "slab", ("rho_L1", "rho_L2", "rho_Linf", "u_L1")),
+    for ax, case, keys in ((axes[1], "slab", ("rho_L1", "rho_L2", "rho_Linf", "u_L1",
+                                              "rho_smooth_L1")),
                            (axes[2], "ball", ("rho_L1", "u_L1", "R_error", "lj_residual"))):
         last = [r for r in rows if r["case"] == case and r["frame"] == TIMES[-1]]
         for key in keys:

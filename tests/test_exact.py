@@ -224,6 +224,10 @@ def test_bench_exact_quick(tmp_path, capsys):
     assert abs(by[("ball", 48)]["R_error"]) < abs(by[("ball", 24)]["R_error"]) < 0.01
     assert abs(by[("ball", 48)]["lj_residual"]) < 0.005
     assert by[("slab", 64)]["rho_Linf"] > 0.05  # the front's floor: it does not converge
+    sweep = {float(r["h"]): float(r["rho_Linf"]) for r in rows if r["case"] == "slab-h"}
+    assert set(sweep) == {4.0, 6.0} and sweep[6.0] < sweep[4.0]  # at fixed N the floor ~ 1/h
+    smooth = by[("slab", 64)]["rho_smooth_L1"]
+    assert 0 < smooth <= by[("slab", 64)]["rho_L1"]  # smoothing the exact profile helps a little
     assert json.loads((out / "exact.json").read_text())["quick"] is True
     code, _, err = run_main(["bench", "exact", "--quick", "--out", out], capsys)
     assert code == 2 and "already holds a study" in err
