@@ -9,12 +9,13 @@ Layers (data flows one way, top to bottom):
   loop, :mod:`pyspam.lammps_engine`, :mod:`pyspam.shear_engine` with :mod:`pyspam.shear_ergostat`,
   :mod:`pyspam.pair_spec` how LAMMPS evaluates the pair potential, :mod:`pyspam.mpi_worker`) and
   numpy (:mod:`pyspam.numpy_engine` with its one run loop ``drive``, :mod:`pyspam.spam`,
-  :mod:`pyspam.neighbours`, :mod:`pyspam.numpy_shear`);
+  :mod:`pyspam.neighbours`, :mod:`pyspam.numpy_shear`, :mod:`pyspam.lyapunov` the tangent map);
 * analysis and storage: :mod:`pyspam.dump`, :mod:`pyspam.fastsum`, :mod:`pyspam.fields`,
-  :mod:`pyspam.analysis`, :mod:`pyspam.shear_stats`, :mod:`pyspam.results`, :mod:`pyspam.plots`;
-* pipelines and studies: :mod:`pyspam.runs`, :mod:`pyspam.shear_pipeline`,
-  :mod:`pyspam.interrupt`, :mod:`pyspam.stability`, :mod:`pyspam.extremes`,
-  :mod:`pyspam.accuracy` and :mod:`pyspam.accuracy_report`, :mod:`pyspam.validate`;
+  :mod:`pyspam.analysis`, :mod:`pyspam.exact`, :mod:`pyspam.shear_stats`, :mod:`pyspam.results`,
+  :mod:`pyspam.plots`;
+* pipelines and studies: :mod:`pyspam.runs`, :mod:`pyspam.shear_pipeline`, :mod:`pyspam.interrupt`,
+  :mod:`pyspam.stability`, :mod:`pyspam.extremes`, :mod:`pyspam.accuracy` and
+  :mod:`pyspam.accuracy_report`, :mod:`pyspam.exact_study`, :mod:`pyspam.validate`;
 * command line: :mod:`pyspam.cli`, :mod:`pyspam.shear_cli`, :mod:`pyspam.cli_args`;
   :mod:`pyspam.errors`.
 
