@@ -268,7 +268,8 @@ def _progress_lines(args):
 
 def _run(args, command_line: str, argv) -> int:
     from .kernels import check_positive
-    from .runs import analyze, error_report, expand, resume, summary_table
+    from .report import error_report, summary_table
+    from .runs import analyze, expand, resume
     from .scenes import FreeExpansion
 
     if args.command == "shear":

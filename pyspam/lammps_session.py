@@ -29,7 +29,6 @@ from pathlib import Path
 import numpy as np
 
 from .errors import LammpsError, ParameterError, SetupError
-from .pair_spec import LeptonSpec, TableSpec
 
 INPUT_FILE = "in.lammps"
 LOG_FILE = "log.lammps"
@@ -332,7 +331,7 @@ def write_data_file(path, x, v, box_lo, box_hi, tilt: float = 0.0) -> None:
                    fmt=["%d", "%.17g", "%.17g", "%.17g"])
 
 
-def check_close_pairs(x, box_lo, box_hi, pair: TableSpec | LeptonSpec, tilt: float = 0.0) -> None:
+def check_close_pairs(x, box_lo, box_hi, pair, tilt: float = 0.0) -> None:
     """Refuse, before LAMMPS starts, a state LAMMPS cannot evaluate: a pair closer than the table's
     first point (LAMMPS would abort), or exactly coincident particles for Lepton (NaN force)."""
     from scipy.spatial import cKDTree
@@ -356,7 +355,7 @@ def check_close_pairs(x, box_lo, box_hi, pair: TableSpec | LeptonSpec, tilt: flo
             "is exact for coincident particles")
 
 
-def setup_commands(run_dir, x, v, box_lo, box_hi, pair: TableSpec | LeptonSpec,
+def setup_commands(run_dir, x, v, box_lo, box_hi, pair,
                    tilt: float = 0.0) -> list[str]:
     """Write the data file (and the pair table) into ``run_dir``; return the commands that define
     the system and its pair potential (``system.in`` then the pair's template). A state with
