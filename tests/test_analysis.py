@@ -354,8 +354,11 @@ def test_the_analysis_takes_an_equation_of_state():
     default = frame_quantities(x, v, [16, 16], k, grid_spacing=1.0)
     explicit = frame_quantities(x, v, [16, 16], k, eos=IsomorphicIdealGas(D=1.0), grid_spacing=1.0)
     assert default == explicit
-    with pytest.raises(ParameterError, match="^kernel must be a 2D or 3D kernel"):
-        SPAMAnalysis(_tiny_universe(), Lucy(6.0, dim=1))
+    class FourD:
+        h, dim = 6.0, 4
+
+    with pytest.raises(ParameterError, match="^kernel must be a 1D, 2D or 3D kernel"):
+        SPAMAnalysis(_tiny_universe(), FourD())
 
 
 def _tiny_universe():
