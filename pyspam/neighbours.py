@@ -102,14 +102,14 @@ def wrap_positions(x, box) -> np.ndarray:
 
     Parameters
     ----------
-    x : array_like, shape (N, 2)
+    x : array_like, shape (N, d)
         Positions, lattice spacings.
     box : array_like, shape (2,)
         Box side lengths, lattice spacings.
 
     Returns
     -------
-    ndarray, shape (N, 2)
+    ndarray, shape (N, d)
         Wrapped copy.
     """
     return Box(box).wrap(x)
@@ -160,16 +160,16 @@ def pair_vectors(x, box, i, j):
 
     Parameters
     ----------
-    x : array_like, shape (N, 2)
+    x : array_like, shape (N, d)
         Positions, lattice spacings (need not be wrapped).
-    box : array_like, shape (2,)
+    box : array_like, shape (d,)
         Periodic box side lengths, lattice spacings.
     i, j : array_like of int, shape (M,)
         Pair indices.
 
     Returns
     -------
-    dx : ndarray, shape (M, 2)
+    dx : ndarray, shape (M, d)
         Minimum-image ``x[i] - x[j]``, lattice spacings.
     r : ndarray, shape (M,)
         ``|dx|``, lattice spacings.
@@ -215,9 +215,9 @@ def neighbour_pairs(x, box, cutoff, skin=0.0):
 
     Parameters
     ----------
-    x : array_like, shape (N, 2)
+    x : array_like, shape (N, d)
         Positions, lattice spacings (need not be wrapped; they are wrapped internally for binning).
-    box : array_like, shape (2,)
+    box : array_like, shape (d,)
         Periodic box side lengths (lower corner at the origin), lattice spacings. Each side must
         exceed ``2 * cutoff`` (see the module notes); sides between ``2 * cutoff`` and
         ``2 * (cutoff + skin)`` are handled exactly.
@@ -317,7 +317,7 @@ class NeighbourList:
     ----------
     i, j : ndarray of intp, shape (M,)
         Pair indices, ``i < j``, sorted by ``(i, j)``.
-    x_ref : ndarray, shape (N, 2)
+    x_ref : ndarray, shape (N, d)
         Positions at the build (as given, not wrapped), lattice spacings.
     box : ndarray, shape (2,)
         Box side lengths, lattice spacings.
@@ -343,9 +343,9 @@ def build_neighbour_list(x, box, cutoff, skin=1.0) -> NeighbourList:
 
     Parameters
     ----------
-    x : array_like, shape (N, 2)
+    x : array_like, shape (N, d)
         Positions, lattice spacings (stored as given, as ``x_ref``).
-    box : array_like, shape (2,), or Box
+    box : array_like, shape (d,), or Box
         Periodic box side lengths, lattice spacings; each > ``2 * cutoff``; or a tilted
         :class:`pyspam.space.Box` (pairs by :func:`sheared_pairs`, kept as the list's ``box``).
     cutoff : float
@@ -376,7 +376,7 @@ def needs_rebuild(nbrs: NeighbourList, x) -> bool:
     Parameters
     ----------
     nbrs : NeighbourList
-    x : ndarray, shape (N, 2)
+    x : ndarray, shape (N, d)
         Current positions, lattice spacings.
     """
     x = np.asarray(x, dtype=np.float64)

@@ -83,10 +83,11 @@ def density(x, box, kernel, m=1.0, pairs=None) -> np.ndarray:
 
     Parameters
     ----------
-    x : array_like, shape (N, 2)
+    x : array_like, shape (N, d)
         Positions, lattice spacings.
-    box : array_like, shape (2,)
-        Periodic box side lengths, lattice spacings; each > ``2 * kernel.radius``.
+    box : array_like, shape (d,)
+        Periodic box side lengths, lattice spacings; each > ``2 * kernel.radius`` (d = 1, 2, 3,
+        the kernel's dimension; or, in 2D, a tilted :class:`pyspam.space.Box`).
     kernel : Lucy
         Weight function (``w``, ``f_over_r``, ``w0``, ``radius``).
     m : float, optional
@@ -124,10 +125,11 @@ def spam_accelerations(x, box, kernel, eos, m=1.0, pairs=None):
 
     Parameters
     ----------
-    x : array_like, shape (N, 2)
+    x : array_like, shape (N, d)
         Positions, lattice spacings.
-    box : array_like, shape (2,)
-        Periodic box side lengths, lattice spacings; each > ``2 * kernel.radius``.
+    box : array_like, shape (d,)
+        Periodic box side lengths, lattice spacings; each > ``2 * kernel.radius`` (d = 1, 2, 3,
+        the kernel's dimension; or, in 2D, a tilted :class:`pyspam.space.Box`).
     kernel : Lucy
         Weight function.
     eos : pyspam.eos.EquationOfState
@@ -139,7 +141,7 @@ def spam_accelerations(x, box, kernel, eos, m=1.0, pairs=None):
 
     Returns
     -------
-    a : ndarray, shape (N, 2)
+    a : ndarray, shape (N, d)
         Accelerations, lattice spacings per time unit squared.
     rho : ndarray, shape (N,)
         Densities used, mass per area.
@@ -260,20 +262,20 @@ class SpamForce:
         self.rho = None
 
     def neighbours(self, x) -> NeighbourList:
-        """The cached list, rebuilt first if it is not valid at ``x`` (shape (N, 2))."""
+        """The cached list, rebuilt first if it is not valid at ``x`` (shape (N, d))."""
         if self.nbrs is None or needs_rebuild(self.nbrs, x):
             self.nbrs = build_neighbour_list(x, self.box, self.cutoff, self.skin)
             self.n_builds += 1
         return self.nbrs
 
     def __call__(self, x) -> np.ndarray:
-        """Accelerations, shape (N, 2), at positions ``x`` (shape (N, 2))."""
+        """Accelerations, shape (N, d), at positions ``x`` (shape (N, d))."""
         a, self.rho = spam_accelerations(x, self.box, self.kernel, self.eos, self.m, self.neighbours(x))
         self.n_calls += 1
         return a
 
     def density(self, x) -> np.ndarray:
-        """Densities, shape (N,), at positions ``x`` (shape (N, 2)), using the cached list."""
+        """Densities, shape (N,), at positions ``x`` (shape (N, d)), using the cached list."""
         return density(x, self.box, self.kernel, self.m, self.neighbours(x))
 
     def energy(self, x, v) -> "Energies":
@@ -306,9 +308,9 @@ def spam_energy(x, v, box, kernel, eos, m=1.0, pairs=None) -> Energies:
 
     Parameters
     ----------
-    x, v : array_like, shape (N, 2)
+    x, v : array_like, shape (N, d)
         Positions (lattice spacings) and velocities (lattice spacings per time unit).
-    box : array_like, shape (2,)
+    box : array_like, shape (d,)
         Periodic box side lengths, lattice spacings.
     kernel : Lucy
         Weight function.
