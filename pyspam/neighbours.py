@@ -104,7 +104,7 @@ def wrap_positions(x, box) -> np.ndarray:
     ----------
     x : array_like, shape (N, d)
         Positions, lattice spacings.
-    box : array_like, shape (2,)
+    box : array_like, shape (d,)
         Box side lengths, lattice spacings.
 
     Returns
