@@ -71,7 +71,8 @@ def hessian_product(x, box, kernel, dx, m: float = 1.0, D: float = 1.0, pairs=No
 
 
 def spectrum(x, v, box, kernel, *, dt: float, steps: int, n_vectors: int | None = None,
-             qr_every: int = 1, m: float = 1.0, D: float = 1.0, seed: int = 0, skin: float = 1.0):
+             qr_every: int = 1, m: float = 1.0, D: float = 1.0, seed: int = 0, skin: float = 1.0,
+             on_qr=None):
     """The Lyapunov spectrum of velocity Verlet for the Lucy pair potential from ``(x, v)``.
 
     Parameters
@@ -84,6 +85,9 @@ def spectrum(x, v, box, kernel, *, dt: float, steps: int, n_vectors: int | None 
         Tangent vectors (default all 2dN: the full spectrum).
     qr_every : int
         Steps between re-orthonormalisations.
+    on_qr : callable, optional
+        ``on_qr(state, ln_r)`` after every QR step (the numpy engine's State and that step's
+        ln R_ii): what a study records along the way (its entropies, the local exponents).
 
     Returns
     -------
@@ -135,6 +139,8 @@ def spectrum(x, v, box, kernel, *, dt: float, steps: int, n_vectors: int | None 
             ln_r = np.log(np.abs(diag))
             logs.append(ln_r)
             sums.append(float(np.sum(ln_r)))
+            if on_qr is not None:
+                on_qr(state, ln_r)
             dx = q[: dim * n].reshape(n, dim, k).copy()
             dv = q[dim * n:].reshape(n, dim, k).copy()
             j_dx = jac(state.x, dx)

@@ -169,3 +169,18 @@ def test_expansion_3d_quick(dirs):
     by = {(r["h"], r["side"]): r["dS_lag_ln8"] for r in rows}
     assert by[(4.0, 10)] > by[(3.0, 10)]
     assert png_ok(dirs[1] / "expansion_3d.png")
+
+
+def test_lyapunov_expansion_quick(dirs):
+    """analysis/lyapunov_expansion.py --quick (N = 64): the full spectrum along an expansion is
+    symplectic to round-off, chaotic, and the local KS entropy of the expanded state is positive
+    and below its value during the expansion."""
+    runs, out = dirs
+    p = subprocess.run([sys.executable, str(ANALYSIS / "lyapunov_expansion.py"), "--quick",
+                        "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    (r,) = load(dirs, "lyapunov_expansion.json")
+    assert r["N"] == 64 and r["sum_per_qr"] < 1e-12
+    assert r["lambda_max"] > 0.1 and 0 < r["h_ks_eq"] < r["h_ks_initial_interval"]
+    assert 0.3 < r["dS_lag"] < math.log(4)
+    assert png_ok(out / "lyapunov_expansion.png")
