@@ -87,15 +87,14 @@ def force_checks(workdir: Path, label: str, x, lo, hi, kernel) -> list[Check]:
     ]
 
 
-def eam_force_checks(workdir: Path, label: str, x, lo, hi, scene: FreeExpansion) -> list[Check]:
-    """numpy SPAM forces against LAMMPS's EAM table, within 10 times the table's error measured
-    on random gases (:meth:`EamSpec.check <pyspam.pair_spec.EamSpec.check>`)."""
+def eam_force_checks(workdir: Path, label: str, x, lo, hi, scene: FreeExpansion,
+                     eps: float) -> list[Check]:
+    """numpy SPAM forces against LAMMPS's EAM table, within 10 times ``eps``, the table's error
+    measured on random gases (:meth:`EamSpec.check <pyspam.pair_spec.EamSpec.check>`)."""
     box = np.asarray(hi) - np.asarray(lo)
     f_np = _numpy_forces(x, lo, box, scene.kernel, eos=scene.eos)
     spec = pair_spec(scene, "eam")
-    run = workdir / f"forces-{label}-eam"
-    eps = spec.check(run)["table_force_error"]
-    f_eam, _, _ = lammps_forces(run, x, lo, hi, spec)
+    f_eam, _, _ = lammps_forces(workdir / f"forces-{label}-eam", x, lo, hi, spec)
     d = float(np.max(np.abs(f_np - f_eam)) / np.max(np.abs(f_np)))
     return [Check(f"forces, {label}: numpy vs LAMMPS eam", d, 10 * eps, d <= 10 * eps,
                   f"max|dF|/max|F|; bound = 10 x the EAM table's measured error {eps:.1e}")]
@@ -112,20 +111,16 @@ def lyapunov_fit(t, sep, lo=1e-13, hi=1e-4):
     return float(rate), r, int(np.count_nonzero(use))
 
 
-def _exact_pair(scene: FreeExpansion, workdir: Path):
+def _exact_pair(scene: FreeExpansion):
     """LAMMPS's most exact form of the scene's forces: Lepton for the paper's gas, else EAM."""
-    if scene.pair_potential:
-        return LeptonSpec(scene.kernel)
-    spec = pair_spec(scene, "eam")
-    spec.check(workdir)
-    return spec
+    return LeptonSpec(scene.kernel) if scene.pair_potential else pair_spec(scene, "eam")
 
 
 def trajectory_check(workdir: Path, scene: FreeExpansion, st, t_total=80.0, every=10):
     """Both engines by velocity Verlet (LAMMPS with the exact Lepton form, or EAM) from one state.
     With EAM the first separation is the table's (bound 1e-6), not round-off."""
     samples = int(round(t_total / (every * scene.dt))) + 1
-    pair = _exact_pair(scene, workdir / "trajectory-lammps")
+    pair = _exact_pair(scene)
     X_l, _ = sample_trajectory(workdir / "trajectory-lammps", st.x, st.v, st.box_lo, st.box_hi,
                                pair, dt=scene.dt, every=every, samples=samples)
     X_n, _ = ne.sample_trajectory(st.x - st.box_lo, st.v, st.box, scene.kernel, scene.eos,
@@ -244,7 +239,7 @@ def convergence_checks(scene: FreeExpansion, st, workdir: Path) -> list[Check]:
 def reversal_checks(workdir: Path, scene: FreeExpansion, st, k=100) -> list[Check]:
     """Verlet: k steps, reverse velocities, k steps, back to the start within round-off."""
     X, _ = sample_trajectory(workdir / "reversal-lammps", st.x, st.v, st.box_lo, st.box_hi,
-                             _exact_pair(scene, workdir / "reversal-lammps"), dt=scene.dt,
+                             _exact_pair(scene), dt=scene.dt,
                              every=k, samples=3, reverse_at=1)
     d_l = float(np.max(np.abs(_min_image(X[2] - st.x, st.box))))
     X, _ = ne.sample_trajectory(st.x - st.box_lo, st.v, st.box, scene.kernel, scene.eos,
@@ -273,10 +268,15 @@ def validate(side: int | None = None, out=None, *, force: bool = False, progress
     workdir = new_run_dir(out, force, f"validate-L{scene.side}")
     st = scene.initial_state()
     checks = []
-    exact = _exact_pair(scene, workdir / "disordered")
-    forces = (lambda label, x: force_checks(workdir, label, x, st.box_lo, st.box_hi,
-                                             scene.kernel)) if scene.pair_potential else \
-        (lambda label, x: eam_force_checks(workdir, label, x, st.box_lo, st.box_hi, scene))
+    exact = _exact_pair(scene)
+    if scene.pair_potential:
+        def forces(label, x):
+            return force_checks(workdir, label, x, st.box_lo, st.box_hi, scene.kernel)
+    else:  # the EAM table's error, measured once from LAMMPS, bounds both force checks
+        eps = exact.check(workdir / "eam-table")["table_force_error"]
+
+        def forces(label, x):
+            return eam_force_checks(workdir, label, x, st.box_lo, st.box_hi, scene, eps)
     progress("forces on the initial lattice ...")
     checks += forces("lattice", st.x)
     progress("forces on an expanded, disordered frame (t = tau/2) ...")
