@@ -100,6 +100,16 @@ def _grid(text: str):
     return None if text.strip().lower() == "off" else number(text)
 
 
+def _gas_arguments(p) -> None:
+    """``--eos`` and ``--gamma``, the same for every command that takes a gas."""
+    p.add_argument("--eos", default="ideal", metavar="ideal|polytrope|isothermal",
+                   help="equation of state, sound speed 1 at rho0: ideal (default: the paper's "
+                   "P = rho^2/2 in 2D, P ~ rho^(5/3) in 3D), polytrope P = K rho^gamma (with "
+                   "--gamma), isothermal P = rho; any but the paper's gas runs LAMMPS as EAM")
+    p.add_argument("--gamma", type=number, default=None, metavar="G",
+                   help="the exponent of --eos polytrope (> 1)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="pyspam", description="pyspam: the smooth-particle / molecular-dynamics "
                 "confined free expansion of Hoover and Posch, run by LAMMPS, analysed by "
@@ -131,11 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="how LAMMPS evaluates the forces: table (default for the paper's gas), "
                    "lepton (exact Lucy) or eam (embedded-atom table; the default, and the only "
                    "choice, for any other --eos)")
-    e.add_argument("--eos", default="ideal", metavar="ideal|polytrope|isothermal",
-                   help="equation of state, sound speed 1 at rho0: ideal (default: the paper's "
-                   "P = rho^2/2), polytrope P = K rho^gamma (with --gamma), isothermal P = rho")
-    e.add_argument("--gamma", type=number, default=None, metavar="G",
-                   help="the exponent of --eos polytrope (> 1)")
+    _gas_arguments(e)
     e.add_argument("--eam-points", type=integer, default=2001, metavar="N",
                    help="points in r and in rho of an EAM table (default 2001)")
     e.add_argument("--max-table-error", type=number, default=1e-5, metavar="E",
@@ -196,11 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="processes for a parallel backend (default 1)")
     a.add_argument("--dim", type=integer, default=None, metavar="2|3",
                    help="dimension (default the dump's: 3 if its z coordinates vary)")
-    a.add_argument("--eos", default="ideal", metavar="ideal|polytrope|isothermal",
-                   help="the gas, sound speed 1 at rho0 (default ideal: the paper's in 2D, "
-                   "P ~ rho^(5/3) in 3D)")
-    a.add_argument("--gamma", type=number, default=None, metavar="G",
-                   help="the exponent of --eos polytrope (> 1)")
+    _gas_arguments(a)
     a.add_argument("--out", required=True, metavar="FILE.h5", help="results file to write")
     a.add_argument("--force", action="store_true", help="overwrite an existing results file")
     a.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -213,11 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("--h", type=number, default=None,
                      help="Lucy kernel range (default 6 in 2D, 4 in 3D)")
     val.add_argument("--dim", type=integer, default=2, metavar="2|3", help="dimension (default 2)")
-    val.add_argument("--eos", default="ideal", metavar="ideal|polytrope|isothermal",
-                     help="equation of state (default ideal: the paper's gas in 2D); any other "
-                     "runs LAMMPS as EAM")
-    val.add_argument("--gamma", type=number, default=None, metavar="G",
-                     help="the exponent of --eos polytrope (> 1)")
+    _gas_arguments(val)
     val.add_argument("--out", default=None, metavar="DIR",
                      help="run directory (default: a new runs/validate-L<side>-NNN)")
     val.add_argument("--force", action="store_true", help="overwrite a previous validation")
