@@ -52,6 +52,20 @@ def _order(x, y) -> float:
     return float(np.polyfit(np.log(x[ok]), np.log(y[ok]), 1)[0])
 
 
+def _row(case: str, scene, series, k: int, t: float | None = None, **extra) -> dict:
+    """One row of ``exact.csv``: the run's errors at frame ``k`` (time ``t``, default the
+    series'), NaN where the case has none, and the case's own figures in ``extra``."""
+    t = float(series["time"][k]) if t is None else t
+    smooth = series.get("rho_smooth_error")
+    return {"case": case, "L": scene.side, "h": scene.h, "N": scene.n,
+            "h_over_L": scene.h / scene.side, "frame": k, "t": t,
+            "t_over_valid": t / scene.exact_valid_until, "rho_L1": float(series["rho_error"][k]),
+            "rho_L2": float(series["rho_error_rms"][k]),
+            "rho_Linf": float(series["rho_error_max"][k]), "u_L1": float(series["u_error"][k]),
+            "rho_smooth_L1": math.nan if smooth is None else float(smooth[k]),
+            "R_error": math.nan, "lj_residual": math.nan, **extra}
+
+
 def _positions(run_dir: Path, dt: float):
     """(time, positions about the box centre, velocities) of every dumped frame, float64."""
     from .analysis import open_dump
@@ -90,13 +104,7 @@ def run_exact_study(out, quick: bool = False, progress=print, *, force: bool = F
         rep = expand(scene, out / "runs" / f"slab-L{side}", force=True)
         s = rep.series
         for k in TIMES:
-            rows.append({"case": "slab", "L": side, "h": H, "N": scene.n, "h_over_L": H / side,
-                         "frame": k, "t": float(s["time"][k]),
-                         "t_over_valid": float(s["time"][k]) / scene.exact_valid_until,
-                         "rho_L1": float(s["rho_error"][k]), "rho_L2": float(s["rho_error_rms"][k]),
-                         "rho_Linf": float(s["rho_error_max"][k]), "u_L1": float(s["u_error"][k]),
-                         "rho_smooth_L1": float(s["rho_smooth_error"][k]),
-                         "R_error": math.nan, "lj_residual": math.nan})
+            rows.append(_row("slab", scene, s, k))
         if side == slab_sides[-1]:  # the collapse onto one curve of xi
             frames = _positions(rep.run_dir, scene.dt)
             box = scene.box_extent
@@ -121,25 +129,16 @@ def run_exact_study(out, quick: bool = False, progress=print, *, force: bool = F
             r2 = float(np.mean(np.sum(x * x, axis=1)))
             big_r = math.sqrt(r2 * (2 * 2 + 2) / 2)
             inertia = 0.5 * float(np.sum(x * x))
-            rows.append({"case": "ball", "L": side, "h": H, "N": scene.n, "h_over_L": H / side,
-                         "frame": k, "t": t, "t_over_valid": t / scene.exact_valid_until,
-                         "rho_L1": float(s["rho_error"][k]), "rho_L2": float(s["rho_error_rms"][k]),
-                         "rho_Linf": float(s["rho_error_max"][k]), "u_L1": float(s["u_error"][k]),
-                         "rho_smooth_L1": math.nan, "R_error": big_r / float(ball_radius(t, scene.ball_r0, 2, scene.c0)) - 1,
-                         "lj_residual": (inertia - i0 - i1 * t - energy * t * t) / inertia})
+            big_r_exact = float(ball_radius(t, scene.ball_r0, 2, scene.c0))
+            rows.append(_row("ball", scene, s, k, t, R_error=big_r / big_r_exact - 1,
+                             lj_residual=(inertia - i0 - i1 * t - energy * t * t) / inertia))
     for h in (QUICK_H_SWEEP if quick else H_SWEEP):  # the slab at fixed N, h changing
         scene = FreeExpansion(shape="slab", side=H_SWEEP_SIDE, h=h, width=H_SWEEP_WIDTH,
                               frames=FRAMES)
         progress(f"slab L = {H_SWEEP_SIDE}, h = {h:g} (N = {scene.n}) ...")
         s = expand(scene, out / "runs" / f"slab-h{h:g}", force=True).series
         k = TIMES[-1]
-        rows.append({"case": "slab-h", "L": H_SWEEP_SIDE, "h": h, "N": scene.n,
-                     "h_over_L": h / H_SWEEP_SIDE, "frame": k, "t": float(s["time"][k]),
-                     "t_over_valid": float(s["time"][k]) / scene.exact_valid_until,
-                     "rho_L1": float(s["rho_error"][k]), "rho_L2": float(s["rho_error_rms"][k]),
-                     "rho_Linf": float(s["rho_error_max"][k]), "u_L1": float(s["u_error"][k]),
-                     "rho_smooth_L1": float(s["rho_smooth_error"][k]), "R_error": math.nan,
-                     "lj_residual": math.nan})
+        rows.append(_row("slab-h", scene, s, k))
     orders = []
     for case in ("slab", "ball", "slab-h"):
         last = [r for r in rows if r["case"] == case and r["frame"] == TIMES[-1]]
