@@ -268,7 +268,6 @@ def add_accuracy_parser(subparsers):
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument("--force", action="store_true", help="overwrite a previous study in DIR")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    p.set_defaults(bench_main=accuracy_main)
     return p
 
 

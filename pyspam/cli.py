@@ -185,6 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--oversubscribe", action="store_true",
                    help="allow more ranks x threads than this machine's cores")
     e.add_argument("--quiet", action="store_true", help="no progress bars")
+    e.set_defaults(run=_expand)
 
     a = sub.add_parser("analyze", help="analyse a LAMMPS text dump (id, x, y, z, vx, vy, vz)",
                        description="SPAM densities, energies and entropies of every frame of a "
@@ -206,6 +207,7 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--out", required=True, metavar="FILE.h5", help="results file to write")
     a.add_argument("--force", action="store_true", help="overwrite an existing results file")
     a.add_argument("--quiet", action="store_true", help="no progress bar")
+    a.set_defaults(run=_analyze)
     val = sub.add_parser("validate", help="cross-validate LAMMPS against the numpy SPAM engine",
                          description="One initial state through both engines: forces, "
                          "trajectories, a full expansion, convergence orders (2D paper's gas) and "
@@ -220,6 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="run directory (default: a new runs/validate-L<side>-NNN)")
     val.add_argument("--force", action="store_true", help="overwrite a previous validation")
     val.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    val.set_defaults(run=_validate)
     b = sub.add_parser("bench", help="studies of accuracy and stability",
                        description="Work-precision and stability studies.")
     bsub = b.add_subparsers(dest="study", required=True, parser_class=_Parser)
@@ -229,14 +232,15 @@ def build_parser() -> argparse.ArgumentParser:
     bs.add_argument("--quick", action="store_true", help="small versions (about 10 s)")
     bs.add_argument("--out", required=True, metavar="DIR", help="directory for the report")
     bs.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    bs.set_defaults(run=_stability)
     from .accuracy_report import add_accuracy_parser
+    from .exact_study import add_exact_parser
     from .shear_cli import add_shear_parser
 
-    add_accuracy_parser(bsub)
-    from .exact_study import add_exact_parser
-
-    add_exact_parser(bsub)
-    add_shear_parser(sub)
+    # each command's parser names the function that runs it (argparse's set_defaults idiom)
+    add_accuracy_parser(bsub).set_defaults(run=_accuracy)
+    add_exact_parser(bsub).set_defaults(run=_exact)
+    add_shear_parser(sub).set_defaults(run=_shear)
     return p
 
 
@@ -264,78 +268,99 @@ def _progress_lines(args):
     return lambda msg: print(msg, file=sys.stderr, flush=True)
 
 
-def _run(args, command_line: str, argv) -> int:
-    from .kernels import check_positive
-    from .report import error_report, summary_table
-    from .runs import analyze, expand, resume
+def _expand(args, command_line: str, argv) -> int:
+    from .runs import expand, resume
     from .scenes import FreeExpansion
 
-    if args.command == "shear":
-        from .shear_cli import run_shear_command
-
-        return run_shear_command(args, command_line, argv)
-    if args.command == "bench" and args.study == "accuracy":
-        from .accuracy_report import accuracy_main
-
-        return accuracy_main(args, command_line)
-    if args.command == "bench" and args.study == "exact":
-        from .exact_study import format_orders, run_exact_study
-
-        res = run_exact_study(args.out, quick=args.quick, progress=_progress_lines(args),
-                              force=args.force)
-        print(format_orders(res["orders"]))
-        print(f"wrote exact.csv, exact_orders.csv, exact.json, exact.png in {res['out']} "
-              f"({res['wall_s']:.0f} s)")
-        return 0
-        from .extremes import format_markdown, run_stability
-
-        rows = run_stability(args.out, quick=args.quick, progress=_progress_lines(args))
-        print(format_markdown(rows), end="")
-        wrong = [r for r in rows if not r.ok]
-        print(f"{len(rows) - len(wrong)} of {len(rows)} behaved as promised; report in {args.out}")
-        return 1 if wrong else 0
-    if args.command == "validate":
-        from .validate import format_table, validate
-
-        checks, run_dir = validate(args.side, args.out, force=args.force,
-                                   progress=_progress_lines(args), dim=args.dim,
-                                   eos_name=args.eos, gamma=args.gamma, h=args.h)
-        print(format_table(checks))
-        failed = [c for c in checks if c.passed is False]
-        print(f"{len(checks) - len(failed)} of {len(checks)} checks passed or informed, "
-              f"{len(failed)} failed; table in {run_dir / 'validation.csv'}")
-        return 1 if failed else 0
-    if args.command == "expand" and args.resume is not None:
+    if args.resume is not None:
         check_resume_alone(argv)
         report = resume(args.resume, verbose=not args.quiet, command_line=command_line)
         print(f"run directory: {report.run_dir}  (resumed, {report.attrs['method']})")
-    elif args.command == "expand":
-        scene = FreeExpansion(side=args.side, h=args.h, dt=args.dt, t_end=args.t_end,
-                              frames=args.frames, seed=args.seed, grid=args.grid,
-                              energy=args.energy, cell=args.cell, eos_name=args.eos,
-                              gamma=args.gamma, dim=args.dim, shape=args.scene,
-                              width=args.width)
-        report = expand(scene, args.out, engine=args.engine, integrator=args.integrator,
-                        pair=args.pair, reversal=args.reversal, nprocs=args.nprocs,
-                        threads=args.threads, balance=args.balance,
-                        oversubscribe=args.oversubscribe, eam_points=args.eam_points,
-                        max_table_error=args.max_table_error,
-                        force=args.force, verbose=not args.quiet, command_line=command_line)
-        print(f"run directory: {report.run_dir}  ({report.attrs['method']}, N = {scene.n}, "
-              f"h = {scene.h:g}, dt = {scene.dt:g}, {scene.steps} steps, tau = {scene.tau:g})")
-    else:
-        h = check_positive("h", args.h)
-        dt = check_positive("dt", args.dt)
-        tau = None if args.tau is None else check_positive("tau", args.tau)
-        grid = None if args.grid is None else check_positive("grid", args.grid)
-        report = analyze(args.dump, args.out, h=h, dt=dt, grid=grid, tau=tau, force=args.force,
-                         verbose=not args.quiet, command_line=command_line,
-                         backend=args.backend, workers=args.workers, dim=args.dim,
-                         eos_name=args.eos, gamma=args.gamma)
-        print(f"results: {report.results_file}  (N = {report.attrs['N']})")
+        return _print_report(report)
+    scene = FreeExpansion(side=args.side, h=args.h, dt=args.dt, t_end=args.t_end,
+                          frames=args.frames, seed=args.seed, grid=args.grid,
+                          energy=args.energy, cell=args.cell, eos_name=args.eos,
+                          gamma=args.gamma, dim=args.dim, shape=args.scene,
+                          width=args.width)
+    report = expand(scene, args.out, engine=args.engine, integrator=args.integrator,
+                    pair=args.pair, reversal=args.reversal, nprocs=args.nprocs,
+                    threads=args.threads, balance=args.balance,
+                    oversubscribe=args.oversubscribe, eam_points=args.eam_points,
+                    max_table_error=args.max_table_error,
+                    force=args.force, verbose=not args.quiet, command_line=command_line)
+    print(f"run directory: {report.run_dir}  ({report.attrs['method']}, N = {scene.n}, "
+          f"h = {scene.h:g}, dt = {scene.dt:g}, {scene.steps} steps, tau = {scene.tau:g})")
+    return _print_report(report)
+
+
+def _analyze(args, command_line: str, argv) -> int:
+    from .kernels import check_positive
+    from .runs import analyze
+
+    h = check_positive("h", args.h)
+    dt = check_positive("dt", args.dt)
+    tau = None if args.tau is None else check_positive("tau", args.tau)
+    grid = None if args.grid is None else check_positive("grid", args.grid)
+    report = analyze(args.dump, args.out, h=h, dt=dt, grid=grid, tau=tau, force=args.force,
+                     verbose=not args.quiet, command_line=command_line,
+                     backend=args.backend, workers=args.workers, dim=args.dim,
+                     eos_name=args.eos, gamma=args.gamma)
+    print(f"results: {report.results_file}  (N = {report.attrs['N']})")
+    return _print_report(report)
+
+
+def _print_report(report) -> int:
+    from .report import error_report, summary_table
+
     print(summary_table(report.series, n=int(report.attrs["N"])))
     print(error_report(report.attrs))
     return 0
+
+
+def _validate(args, command_line: str, argv) -> int:
+    from .validate import format_table, validate
+
+    checks, run_dir = validate(args.side, args.out, force=args.force,
+                               progress=_progress_lines(args), dim=args.dim,
+                               eos_name=args.eos, gamma=args.gamma, h=args.h)
+    print(format_table(checks))
+    failed = [c for c in checks if c.passed is False]
+    print(f"{len(checks) - len(failed)} of {len(checks)} checks passed or informed, "
+          f"{len(failed)} failed; table in {run_dir / 'validation.csv'}")
+    return 1 if failed else 0
+
+
+def _stability(args, command_line: str, argv) -> int:
+    from .extremes import format_markdown, run_stability
+
+    rows = run_stability(args.out, quick=args.quick, progress=_progress_lines(args))
+    print(format_markdown(rows), end="")
+    wrong = [r for r in rows if not r.ok]
+    print(f"{len(rows) - len(wrong)} of {len(rows)} behaved as promised; report in {args.out}")
+    return 1 if wrong else 0
+
+
+def _accuracy(args, command_line: str, argv) -> int:
+    from .accuracy_report import accuracy_main
+
+    return accuracy_main(args, command_line)
+
+
+def _exact(args, command_line: str, argv) -> int:
+    from .exact_study import format_orders, run_exact_study
+
+    res = run_exact_study(args.out, quick=args.quick, progress=_progress_lines(args),
+                          force=args.force)
+    print(format_orders(res["orders"]))
+    print(f"wrote exact.csv, exact_orders.csv, exact.json, exact.png in {res['out']} "
+          f"({res['wall_s']:.0f} s)")
+    return 0
+
+
+def _shear(args, command_line: str, argv) -> int:
+    from .shear_cli import run_shear_command
+
+    return run_shear_command(args, command_line, argv)
 
 
 def main(argv=None) -> int:
@@ -348,7 +373,7 @@ def main(argv=None) -> int:
     prog = f"pyspam {args.command}"
     command_line = shlex.join(["pyspam", *argv])
     try:
-        return _run(args, command_line, argv)
+        return args.run(args, command_line, argv)
     except ParameterError as exc:
         print(f"{prog}: {_flag(exc.name, _option_names(parser))} must be {exc.allowed}, "
               f"got {exc.got!r}", file=sys.stderr)

@@ -180,7 +180,7 @@ def test_parser_wiring(tmp_path):
     sub = parser.add_subparsers(dest="bench")
     add_accuracy_parser(sub)
     args = parser.parse_args(["accuracy", "--quick", "--out", str(tmp_path / "x")])
-    assert args.quick and args.out == str(tmp_path / "x") and args.bench_main is accuracy_main
+    assert args.quick and args.out == str(tmp_path / "x")
     assert not args.force
 
 
@@ -228,7 +228,7 @@ def test_accuracy_main_prints_table_and_summary(tmp_path, monkeypatch, capsys):
     parser = argparse.ArgumentParser()
     add_accuracy_parser(parser.add_subparsers(dest="study"))
     args = parser.parse_args(["accuracy", "--quick", "--out", str(tmp_path / "q")])
-    assert args.bench_main(args, command_line="pyspam bench accuracy --quick") == 0
+    assert accuracy_main(args, command_line="pyspam bench accuracy --quick") == 0
     out = capsys.readouterr().out
     assert "numpy-rk4" in out and "order" in out and "cheapest way" in out
     assert "command: pyspam bench accuracy --quick" in (tmp_path / "q" / "machine.txt").read_text()

@@ -42,6 +42,25 @@ def test_every_command_has_help_with_examples_and_quiet(command, capsys):
         assert args.command == command.split()[0]
 
 
+@pytest.mark.parametrize("command, runner", [
+    ("expand", "_expand"), ("analyze x.lammpstrj --out x.h5", "_analyze"),
+    ("validate", "_validate"), ("shear --rate 0.1", "_shear"),
+    ("bench stability --out d", "_stability"), ("bench accuracy --out d", "_accuracy"),
+    ("bench exact --out d", "_exact")])
+def test_every_command_runs_its_own_function(command, runner):
+    """Each parser names its runner (set_defaults): no command can fall through to another's code
+    (``bench stability`` once ran ``analyze``'s and died with a traceback)."""
+    args = cli.build_parser().parse_args(command.split())
+    assert args.run is getattr(cli, runner)
+
+
+def test_bench_stability_runs_end_to_end(tmp_path, capsys):
+    code, out, err = run_main(["bench", "stability", "--quick", "--quiet", "--out",
+                               str(tmp_path / "st")], capsys)
+    assert code == 0, err
+    assert "behaved as promised" in out and (tmp_path / "st" / "stability.csv").exists()
+
+
 def test_help_examples_exist_for_every_parser():
     """No command without examples: every prog the parser builds is a key of EXAMPLES."""
     import argparse
