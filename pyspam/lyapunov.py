@@ -25,10 +25,14 @@ sum of the first j exponents is the growth rate of j-volumes, so the Kolmogorov-
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from .eos import IsomorphicIdealGas
 from .errors import ParameterError
 from .neighbours import columns, neighbour_pairs, pair_components, positions_in
+from .numpy_engine import State, init_state, verlet_step
 
 
 def pair_hessian(x, box, kernel, m: float = 1.0, D: float = 1.0, pairs=None):
@@ -70,10 +74,105 @@ def hessian_product(x, box, kernel, dx, m: float = 1.0, D: float = 1.0, pairs=No
     return (hess @ dx.reshape(n * dim, k)).reshape(n, dim, k)
 
 
+@dataclass(frozen=True, eq=False)
+class Tangent:
+    """A trajectory's :class:`~pyspam.numpy_engine.State` with k tangent vectors: ``dx`` and
+    ``dv`` of shape (N, d, k), and ``j_dx`` = J(x) dx cached (None: not yet computed)."""
+
+    state: State
+    dx: np.ndarray
+    dv: np.ndarray
+    j_dx: np.ndarray | None = None
+
+    @property
+    def step(self) -> int:
+        return self.state.step
+
+
+class TangentMap:
+    """J(x) vec = -H(x) vec / m (:func:`pair_hessian`) on the force's own neighbour list (the
+    Verlet list :class:`~pyspam.spam.SpamForce` keeps), for ``vec`` of shape (N, d, k)."""
+
+    def __init__(self, force, box, kernel, m: float = 1.0, D: float = 1.0):
+        self.force, self.box, self.kernel, self.m, self.D = force, box, kernel, m, D
+
+    def __call__(self, x, vec) -> np.ndarray:
+        n, dim = x.shape
+        nb = self.force.neighbours(x)
+        hess = pair_hessian(x, self.box, self.kernel, self.m, self.D, (nb.i, nb.j))
+        return -(hess @ vec.reshape(dim * n, -1)).reshape(vec.shape) / self.m
+
+
+def verlet_tangent_step(tan: Tangent, dt: float, force, jac: TangentMap) -> Tangent:
+    """One velocity-Verlet step of the trajectory (:func:`pyspam.numpy_engine.verlet_step`) and its
+    exact linearisation (module notes): dv' = dv + (dt/2) J(x) dx, dx_new = dx + dt dv',
+    dv_new = dv' + (dt/2) J(x_new) dx_new."""
+    j_dx = jac(tan.state.x, tan.dx) if tan.j_dx is None else tan.j_dx
+    dv_half = tan.dv + (0.5 * dt) * j_dx
+    dx = tan.dx + dt * dv_half
+    state = verlet_step(tan.state, dt, force)
+    j_new = jac(state.x, dx)
+    return Tangent(state, dx, dv_half + (0.5 * dt) * j_new, j_new)
+
+
+def rk4_tangent_step(tan: Tangent, dt: float, force, jac: TangentMap) -> Tangent:
+    """One classical RK4 step of the trajectory and of the variational equations
+    d(dx)/dt = dv, d(dv)/dt = J(x) dx, integrated together (the stages of dx use the trajectory's
+    stage positions). The second implementation of the tangent flow, for the dt check: it tends
+    to the same flow as :func:`verlet_tangent_step` as dt -> 0, at fourth order instead of second.
+    The trajectory is :func:`pyspam.numpy_engine.rk4_step`'s, operation for operation."""
+    st = tan.state
+    x, v = st.x, st.v
+    dx, dv = tan.dx, tan.dv
+    a1 = force(x) if st.a is None else st.a
+    j1 = jac(x, dx) if tan.j_dx is None else tan.j_dx
+    half = 0.5 * dt
+    v2, dv2 = v + half * a1, dv + half * j1
+    x2, dx2 = x + half * v, dx + half * dv
+    a2, j2 = force(x2), jac(x2, dx2)
+    v3, dv3 = v + half * a2, dv + half * j2
+    x3, dx3 = x + half * v2, dx + half * dv2
+    a3, j3 = force(x3), jac(x3, dx3)
+    v4, dv4 = v + dt * a3, dv + dt * j3
+    x4, dx4 = x + dt * v3, dx + dt * dv3
+    a4, j4 = force(x4), jac(x4, dx4)
+    sixth = dt / 6.0
+    x_new = x + sixth * (v + 2.0 * (v2 + v3) + v4)
+    v_new = v + sixth * (a1 + 2.0 * (a2 + a3) + a4)
+    dx_new = dx + sixth * (dv + 2.0 * (dv2 + dv3) + dv4)
+    dv_new = dv + sixth * (j1 + 2.0 * (j2 + j3) + j4)
+    state = State(x=x_new, v=v_new, t=st.t + dt, a=force(x_new), step=st.step + 1)
+    return Tangent(state, dx_new, dv_new, None)
+
+
+TANGENT_STEPS = {"verlet": verlet_tangent_step, "rk4": rk4_tangent_step}
+
+
+def random_basis(n: int, dim: int, k: int, seed: int):
+    """k orthonormal random tangent vectors in the 2dN-dimensional phase space (from ``seed``), as
+    ``(dx, dv)`` of shape (N, d, k) each."""
+    q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal((2 * dim * n, k)))
+    return (q[: dim * n].reshape(n, dim, k).copy(), q[dim * n:].reshape(n, dim, k).copy())
+
+
+def orthonormalise(tan: Tangent, jac: TangentMap) -> tuple[Tangent, np.ndarray]:
+    """Gram-Schmidt by QR with R_ii > 0 (Benettin; Shimada and Nagashima): the new orthonormal
+    vectors (J dx recomputed for them) and ln R_ii, the growth of each vector's share of the
+    volume since the last QR step."""
+    n, dim, k = tan.dx.shape
+    mat = np.concatenate([tan.dx.reshape(dim * n, k), tan.dv.reshape(dim * n, k)])
+    q, rr = np.linalg.qr(mat)
+    diag = np.diag(rr)
+    q *= np.sign(diag)
+    dx = q[: dim * n].reshape(n, dim, k).copy()
+    dv = q[dim * n:].reshape(n, dim, k).copy()
+    return Tangent(tan.state, dx, dv, jac(tan.state.x, dx)), np.log(np.abs(diag))
+
+
 def spectrum(x, v, box, kernel, *, dt: float, steps: int, n_vectors: int | None = None,
              qr_every: int = 1, m: float = 1.0, D: float = 1.0, seed: int = 0, skin: float = 1.0,
-             on_qr=None):
-    """The Lyapunov spectrum of velocity Verlet for the Lucy pair potential from ``(x, v)``.
+             on_qr=None, integrator: str = "verlet"):
+    """The Lyapunov spectrum of velocity Verlet (or RK4) for the Lucy pair potential from ``(x, v)``.
 
     Parameters
     ----------
@@ -85,9 +184,13 @@ def spectrum(x, v, box, kernel, *, dt: float, steps: int, n_vectors: int | None 
         Tangent vectors (default all 2dN: the full spectrum).
     qr_every : int
         Steps between re-orthonormalisations.
+    seed : int
+        Seed of the initial orthonormal tangent basis (:func:`random_basis`).
     on_qr : callable, optional
         ``on_qr(state, ln_r)`` after every QR step (the numpy engine's State and that step's
         ln R_ii): what a study records along the way (its entropies, the local exponents).
+    integrator : {"verlet", "rk4"}
+        :func:`verlet_tangent_step` or :func:`rk4_tangent_step`.
 
     Returns
     -------
@@ -97,9 +200,18 @@ def spectrum(x, v, box, kernel, *, dt: float, steps: int, n_vectors: int | None 
         local exponents ln R_ii / (qr_every dt) of every QR step; ``sum_per_qr`` the largest
         |sum ln R_ii| of a QR step over all 2dN vectors (round-off, if n_vectors is 2dN);
         ``x``, ``v`` the final state.
+
+    Examples
+    --------
+    >>> from pyspam.kernels import Lucy
+    >>> from pyspam.scenes import FreeExpansion
+    >>> st = FreeExpansion(side=8, h=3.0).initial_state()
+    >>> res = spectrum(st.x - st.box_lo, st.v, st.box, Lucy(3.0), dt=0.05, steps=20,
+    ...                qr_every=5)
+    >>> res["exponents"].shape, res["sum_per_qr"] < 1e-12
+    ((256,), True)
     """
-    from .eos import IsomorphicIdealGas
-    from .numpy_engine import init_state, verlet_step
+    from .numpy_engine import Periodic, drive
     from .spam import SpamForce
 
     x, box = positions_in(x, box)
@@ -111,41 +223,26 @@ def spectrum(x, v, box, kernel, *, dt: float, steps: int, n_vectors: int | None 
         raise ParameterError("n_vectors", f"an integer in [1, {size}]", n_vectors)
     if steps < qr_every or qr_every < 1:
         raise ParameterError("steps", f"at least qr_every = {qr_every}", steps)
+    if integrator not in TANGENT_STEPS:
+        raise ParameterError("integrator", "verlet or rk4", integrator)
     force = SpamForce(box, kernel, IsomorphicIdealGas(D=D, m=m), m=m, skin=skin)
-    state = init_state(x, v, force)
-    q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal((size, k)))
-    dx = q[: dim * n].reshape(n, dim, k).copy()
-    dv = q[dim * n:].reshape(n, dim, k).copy()
+    jac = TangentMap(force, box, kernel, m, D)
+    dx, dv = random_basis(n, dim, k, seed)
+    tan = Tangent(init_state(x, v, force), dx, dv)
+    logs = []
 
-    def jac(xx, vec):  # J vec = -H vec / m, with the force's own (cached) pair list
-        nb = force.neighbours(xx)
-        return -(pair_hessian(xx, box, kernel, m, D, (nb.i, nb.j)) @ vec.reshape(dim * n, -1)
-                 ).reshape(vec.shape) / m
+    def qr(t: Tangent) -> Tangent:
+        t, ln_r = orthonormalise(t, jac)
+        logs.append(ln_r)
+        if on_qr is not None:
+            on_qr(t.state, ln_r)
+        return t
 
-    logs, sums = [], []
-    j_dx = jac(state.x, dx)
-    for step in range(1, steps + 1):
-        dv_half = dv + (0.5 * dt) * j_dx
-        dx = dx + dt * dv_half
-        state = verlet_step(state, dt, force)
-        j_dx = jac(state.x, dx)
-        dv = dv_half + (0.5 * dt) * j_dx
-        if step % qr_every == 0:
-            mat = np.concatenate([dx.reshape(dim * n, k), dv.reshape(dim * n, k)])
-            q, rr = np.linalg.qr(mat)
-            diag = np.diag(rr)
-            sign = np.sign(diag)
-            q *= sign
-            ln_r = np.log(np.abs(diag))
-            logs.append(ln_r)
-            sums.append(float(np.sum(ln_r)))
-            if on_qr is not None:
-                on_qr(state, ln_r)
-            dx = q[: dim * n].reshape(n, dim, k).copy()
-            dv = q[dim * n:].reshape(n, dim, k).copy()
-            j_dx = jac(state.x, dx)
+    step = TANGENT_STEPS[integrator]
+    tan = drive(tan, lambda t: step(t, dt, force, jac), steps, [(Periodic(qr_every), qr)])
     logs = np.array(logs)
     interval = qr_every * dt
+    sums = logs.sum(axis=1)
     return {"exponents": logs.sum(axis=0) / (len(logs) * interval), "local": logs / interval,
             "sum_per_qr": float(np.max(np.abs(sums))) if k == size else float("nan"),
-            "x": state.x, "v": state.v, "time": steps * dt}
+            "x": tan.state.x, "v": tan.state.v, "time": steps * dt}
