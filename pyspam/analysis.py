@@ -190,6 +190,24 @@ class SPAMAnalysis(AnalysisBase):
     ----------
     results.<name> : ndarray, shape (n_frames,)
         One array per name in :data:`SERIES`.
+
+    Raises
+    ------
+    ParameterError
+        ``m``, ``grid_spacing`` or ``tau`` not a finite number > 0 (None is allowed for the last
+        two), or a kernel of another dimension.
+
+    Examples
+    --------
+    Any Universe with velocities, for instance a LAMMPS dump pyspam did not write (the kernel, its
+    range and the gas given explicitly; ``examples/foreign_dump.py`` runs this):
+
+    >>> import MDAnalysis as mda                                            # doctest: +SKIP
+    >>> from pyspam import Lucy, SPAMAnalysis, make_eos
+    >>> u = mda.Universe("gas.lammpstrj", format="LAMMPSDUMP", dt=0.05)     # doctest: +SKIP
+    >>> ana = SPAMAnalysis(u.atoms, Lucy(h=6.0), m=1.0, eos=make_eos("ideal"),
+    ...                    grid_spacing=1.0, tau=64.0).run()                # doctest: +SKIP
+    >>> ana.results.S_lag                           # one value per frame  # doctest: +SKIP
     """
 
     _analysis_algorithm_is_parallelizable = True
@@ -203,9 +221,14 @@ class SPAMAnalysis(AnalysisBase):
 
     def __init__(self, atomgroup, kernel: Lucy, m: float = 1.0, eos: EquationOfState | None = None,
                  grid_spacing: float | None = 1.0, tau: float | None = None, **kwargs):
+        from .kernels import check_positive
+
         super().__init__(atomgroup.universe.trajectory, **kwargs)
         if getattr(kernel, "dim", 2) not in (1, 2, 3):
             raise ParameterError("kernel", "a 1D, 2D or 3D kernel", getattr(kernel, "dim", None))
+        m = check_positive("m", m)
+        grid_spacing = None if grid_spacing is None else check_positive("grid", grid_spacing)
+        tau = None if tau is None else check_positive("tau", tau)
         self._ag = atomgroup
         self.kernel, self.m, self.eos = kernel, m, default_eos(m, eos)
         self.grid_spacing, self.tau = grid_spacing, tau
@@ -263,6 +286,9 @@ def open_dump(path, dt: float = 1.0):
     """
     import MDAnalysis as mda
 
+    from .kernels import check_positive
+
+    dt = check_positive("dt", dt)
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise DumpError(f"dump: no such file {path!r}")

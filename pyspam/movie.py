@@ -91,10 +91,10 @@ def check_movie_options(out, field: str = "particles", fps: float = 10.0, grid: 
     return out, fmt
 
 
-def locate_run(run) -> tuple[Path, Path]:
+def locate_run(run, results=None) -> tuple[Path, Path]:
     """The dump and the results file of ``run``: a run directory (its ``trajectory.lammpstrj`` and
     ``results.h5``) or a dump file with a ``results.h5`` beside it (``pyspam analyze DUMP --out
-    results.h5`` makes one for any dump)."""
+    results.h5`` makes one for any dump), or the ``results`` file given."""
     run = Path(run)
     if run.is_dir():
         dump = run / DUMP_FILE
@@ -106,7 +106,7 @@ def locate_run(run) -> tuple[Path, Path]:
     else:
         raise ParameterError("run", "a run directory (with trajectory.lammpstrj and results.h5) "
                              "or a dump file", str(run))
-    results = dump.parent / RESULTS_FILE
+    results = dump.parent / RESULTS_FILE if results is None else Path(results)
     if not results.is_file():
         raise DumpError(f"run: no {RESULTS_FILE} beside {str(dump)!r}; make it with: pyspam analyze "
                         f"{dump} --out {results}")
@@ -196,7 +196,8 @@ def _curves(series: dict, n: int):
 
 
 def make_movie(run, out, *, field: str = "particles", fps: float = 10.0, grid: float = 1.0,
-               dpi: int = 80, force: bool = False, verbose: bool = False) -> Movie:
+               dpi: int = 80, force: bool = False, verbose: bool = False,
+               results=None) -> Movie:
     """Animate a run: one movie frame per dumped frame, Fig. 1 panels beside growing entropy curves.
 
     Parameters
@@ -219,6 +220,8 @@ def make_movie(run, out, *, field: str = "particles", fps: float = 10.0, grid: f
         Overwrite an existing ``out``.
     verbose : bool
         Show a progress bar (MDAnalysis's, over the frames) on stderr.
+    results : path, optional
+        The dump's results file, if not the ``results.h5`` beside it.
 
     Returns
     -------
@@ -241,7 +244,7 @@ def make_movie(run, out, *, field: str = "particles", fps: float = 10.0, grid: f
     """
     t0 = time.perf_counter()
     out, fmt = check_movie_options(out, field, fps, grid, dpi, force)
-    dump, results = locate_run(run)
+    dump, results = locate_run(run, results)
     attrs, series, universe = _read_run(dump, results)
 
     import matplotlib
