@@ -1,5 +1,6 @@
-"""Analysis layer, exact continuum solutions: the centred rarefaction into vacuum (the slab scene)
-and the expanding ball, and the comparison of the particles with them (issue 15).
+"""Analysis layer, exact continuum solutions: the centred rarefaction into vacuum (the slab scene),
+the double rarefaction (the slab's halves moving apart), the expanding ball, and the comparison of
+the particles with them (issue 15).
 
 Centred rarefaction of a polytrope P = K rho^gamma at rest (density rho0, sound speed c0) into
 vacuum, the gas initially filling s < 0 (Toro, *Riemann solvers*, Sec. 4.3; for gamma = 2 Ritter's
@@ -15,10 +16,36 @@ For the isothermal gas (gamma = 1) the fan has no vacuum front: rho/rho0 = exp(-
 u/c0 = 1 + xi for xi >= -1. For the paper's gas (gamma = 2): rho/rho0 = (2 - xi)^2 / 9,
 u = (2/3)(c0 + s/t).
 
+The double rarefaction (Toro Ch. 4: his Test 2, the "123 problem", sampled as in Sec. 4.4; vacuum
+generation Sec. 4.6): the gas at rho0, c0 with u = -u0 for x < 0 and u = +u0 for x > 0. Two
+centred rarefactions leave x = 0, no shock. With xi = x / t and c* = c0 - (gamma - 1) u0 / 2,
+the left one (the Riemann invariant u + 2c/(gamma - 1) = -u0 + 2 c0/(gamma - 1) carried across
+it, u - c = xi along its characteristics)::
+
+    xi < -u0 - c0:               rho = rho0, u = -u0                    (undisturbed)
+    -u0 - c0 <= xi <= -c*:       c = [2 c0 - (gamma - 1)(u0 + xi)] / (gamma + 1),
+                                 u = [2 (c0 + xi) - (gamma - 1) u0] / (gamma + 1),
+                                 rho/rho0 = (c/c0)^(2/(gamma - 1))
+    -c* < xi < 0:                rho/rho0 = (c*/c0)^(2/(gamma - 1)), u = 0  (the middle state)
+
+and the right one its mirror image (rho(xi) = rho(-xi), u(xi) = -u(-xi)). For gamma = 2:
+c = (2 c0 - u0 - xi)/3, u = (2 xi + 2 c0 - u0)/3, rho* = rho0 (1 - u0/(2 c0))^2. When
+u0 >= 2 c0/(gamma - 1) (c* <= 0) the fans end in vacuum fronts at xi = -+(u0 - 2 c0/(gamma - 1))
+and the middle is empty. Each half's fan is, in the frame moving with that half, the fan into
+vacuum above cut where its outward velocity reaches u0 (:func:`double_rarefaction` uses that).
+Isothermal (gamma = 1): rho/rho0 = exp(-(u0 + c0 + xi)/c0) in the fan -u0 - c0 <= xi <= -c0,
+rho* = rho0 exp(-u0/c0), no vacuum.
+
 The slab (``FreeExpansion(shape="slab")``) is a layer of thickness L, periodic across, in a box 2L
-long: two fans run inward from its faces at x = +-L/2, two fronts outward. Each holds while the
-heads have not met in the middle (t < L / (2 c0)) and the fronts have not met across the
-periodic boundary (t < (gamma - 1) L / (4 c0)): :func:`slab_valid_until`.
+long, at rest or (``u0`` > 0) with its halves moving apart at -+u0: two fans run inward from its
+faces at x = +-L/2 (each Ritter's in the frame of its half), two fronts outward, and with u0 > 0 the
+double rarefaction from x = 0. Each holds while the heads have not met: at rest in the middle
+(t < L / (2 c0)); with u0 > 0 inside each half, whose inner head runs out from x = 0 at c0 against
+the outer one's in from L/2 (t < L / (4 c0)); and while the fronts have not met across the periodic
+boundary, at x = +-L: t < L / (2 (u0 + 2 c0 / (gamma - 1))), (gamma - 1) L / (4 c0) at rest
+(:func:`slab_valid_until`). In vacuum the velocity is the fan's at its front continued by free
+streaming: s/t in the frame of the half, s the distance past the edge the gas left (x/t in the
+double rarefaction's empty middle).
 
 The expanding ball (``FreeExpansion(shape="ball")``, gamma = 1 + 2/d, at rest): rho = A0 (R0/R)^d
 (1 - r^2/R^2)^(d/2), u = r R'/R, R(t)^2 = R0^2 + d c_c^2 t^2 with c_c the initial central sound
@@ -40,6 +67,10 @@ from .fields import particle_fields
 SLAB_SERIES = ("rho_error", "rho_error_rms", "rho_error_max", "u_error", "rho_smooth_error")
 SLAB_UNITS = {"rho_error": "rho0", "rho_error_rms": "rho0", "rho_error_max": "rho0",
               "u_error": "c0", "rho_smooth_error": "rho0"}
+#: the double rarefaction's own errors (a slab with u0 > 0): over :func:`slab_centre`'s particles
+CENTRE_SERIES = ("rho_centre_error", "rho_centre_error_max", "u_centre_error")
+CENTRE_UNITS = {"rho_centre_error": "rho0", "rho_centre_error_max": "rho0",
+                "u_centre_error": "c0"}
 
 
 def rarefaction(s, t: float, gamma: float, c0: float = 1.0, rho0: float = 1.0):
@@ -62,20 +93,77 @@ def rarefaction(s, t: float, gamma: float, c0: float = 1.0, rho0: float = 1.0):
     return rho, u
 
 
-def slab_valid_until(thickness: float, gamma: float, c0: float = 1.0) -> float:
-    """The time until which the slab's two fans are the exact solution (module notes)."""
-    heads_meet = thickness / (2.0 * c0)
+def _fan_cut(u0: float, gamma: float, c0: float) -> float:
+    """xi = s/(c0 t) at which the fan into vacuum's outward velocity reaches u0: (gamma + 1) u0 /
+    (2 c0) - 1 (gamma = 1: u0/c0 - 1); the double rarefaction's middle state lies beyond it."""
+    if gamma == 1.0:
+        return u0 / c0 - 1.0
+    return (gamma + 1.0) * u0 / (2.0 * c0) - 1.0
+
+
+def middle_state(u0: float, gamma: float, c0: float = 1.0, rho0: float = 1.0):
+    """The double rarefaction's middle state (module notes): ``(rho*, c*)``, c* = c0 - (gamma - 1)
+    u0 / 2 and rho* = rho0 (c*/c0)^(2/(gamma - 1)) (gamma = 1: c0 and rho0 exp(-u0/c0)); both
+    0 when u0 >= 2 c0/(gamma - 1), the middle then empty."""
+    if gamma == 1.0:
+        return rho0 * math.exp(-u0 / c0), c0
+    c_star = max(c0 - 0.5 * (gamma - 1.0) * u0, 0.0)
+    return rho0 * (c_star / c0) ** (2.0 / (gamma - 1.0)), c_star
+
+
+def double_rarefaction(x, t: float, gamma: float, u0: float, c0: float = 1.0,
+                       rho0: float = 1.0):
+    """The exact double rarefaction at positions ``x`` and time ``t`` > 0: the gas at rho0, c0
+    moving at -u0 for x < 0 and +u0 for x > 0 at t = 0 (module notes; Toro Sec. 4.4's fans with
+    u_L = -u0, u_R = u0). Returns ``(rho, u)``, u the x velocity (free streaming, x/t, in the
+    empty middle when u0 >= 2 c0/(gamma - 1)).
+
+    Each half's fan is the centred fan into vacuum (:func:`rarefaction`) in the frame moving with
+    it, at the distance s = u0 t - |x| past the plane x = 0 (towards it), cut at the
+    xi = s/(c0 t) where its outward velocity u' reaches u0: there the middle state, at rest, begins.
+    In the laboratory the velocity is sign(x) (u0 - u')."""
+    x = np.asarray(x, dtype=np.float64)
+    s = u0 * t - np.abs(x)
+    cut = _fan_cut(u0, gamma, c0) * c0 * t
+    rho, u_fan = rarefaction(np.minimum(s, cut), t, gamma, c0, rho0)
+    u_fan = np.where(rho > 0.0, u_fan, s / t)  # vacuum: free streaming from x = 0
+    return rho, np.sign(x) * (u0 - u_fan)
+
+
+def slab_valid_until(thickness: float, gamma: float, c0: float = 1.0, u0: float = 0.0) -> float:
+    """The time until which the slab's fans are the exact solution (module notes): the heads
+    meet at L/(2 c0) (at rest) or L/(4 c0) (u0 > 0, inside each half), the fronts across the
+    periodic boundary at L / (2 (u0 + 2 c0/(gamma - 1))); the earlier of the two."""
+    heads_meet = thickness / ((4.0 if u0 > 0.0 else 2.0) * c0)
     if gamma == 1.0:
         return heads_meet
-    return min(heads_meet, (gamma - 1.0) * thickness / (4.0 * c0))
+    if u0 == 0.0:  # the same number as below, written as the issue writes it
+        return min(heads_meet, (gamma - 1.0) * thickness / (4.0 * c0))
+    return min(heads_meet, thickness / (2.0 * (u0 + 2.0 * c0 / (gamma - 1.0))))
 
 
 def slab_profile(x, t: float, thickness: float, gamma: float, c0: float = 1.0,
-                 rho0: float = 1.0):
-    """The exact density and x velocity at positions ``x`` (the slab's centre at 0) and time t."""
+                 rho0: float = 1.0, u0: float = 0.0):
+    """The exact density and x velocity at positions ``x`` (the slab's centre at 0) and time t,
+    its halves moving apart at -+u0 (0: at rest): the fan into vacuum of each outer face in the
+    frame of its half, s = |x| - u0 t - L/2 past the face, and between them the double
+    rarefaction (:func:`double_rarefaction`; the undisturbed half at u0 = 0). Exact until
+    :func:`slab_valid_until`."""
     x = np.asarray(x, dtype=np.float64)
-    rho, u = rarefaction(np.abs(x) - thickness / 2.0, t, gamma, c0, rho0)
-    return rho, np.sign(x) * u
+    s = np.abs(x) - u0 * t - thickness / 2.0
+    rho, u = rarefaction(s, t, gamma, c0, rho0)
+    u = np.where(rho > 0.0, u, s / t)  # vacuum: free streaming from the face
+    outer = s > -c0 * t  # inside the outer fan, or past its front
+    if u0 == 0.0:
+        return np.where(outer, rho, rho0), np.where(outer, np.sign(x) * u, 0.0)
+    rho_in, v_in = double_rarefaction(x, t, gamma, u0, c0, rho0)
+    return np.where(outer, rho, rho_in), np.where(outer, np.sign(x) * (u0 + u), v_in)
+
+
+def slab_centre(x, t: float, thickness: float, u0: float):
+    """The particles of the double rarefaction's own region, away from the outer fans and their
+    fronts: |x| < L/4 + u0 t, halfway between the inner and the outer head until they meet."""
+    return np.abs(np.asarray(x, dtype=np.float64)) < thickness / 4.0 + u0 * t
 
 
 #: the ball's series besides those of the slab
@@ -145,7 +233,7 @@ def line_kernel(kernel, s):
 
 
 def smoothed_slab_profile(x, t: float, thickness: float, gamma: float, kernel, c0: float = 1.0,
-                          rho0: float = 1.0):
+                          rho0: float = 1.0, u0: float = 0.0):
     """The exact slab density smoothed by Lucy's kernel as the particles' SPAM density smooths it:
     what a perfect particle representation of the exact flow would give at ``x``."""
     x = np.asarray(x, dtype=np.float64)
@@ -154,7 +242,7 @@ def smoothed_slab_profile(x, t: float, thickness: float, gamma: float, kernel, c
     w1 = line_kernel(kernel, offsets)
     w1 /= np.sum(w1) * ds  # the quadrature's own normalisation: a uniform state stays uniform
     rho = slab_profile((x[:, None] - offsets[None, :]).ravel(), t, thickness, gamma, c0,
-                       rho0)[0].reshape(len(x), len(offsets))
+                       rho0, u0)[0].reshape(len(x), len(offsets))
     return rho @ w1 * ds
 
 
@@ -166,7 +254,10 @@ class ExactAnalysis(AnalysisBase):
     ``rho_error_rms`` its root mean square (L2), ``rho_error_max`` the largest (Linf),
     ``u_error`` = mean_i |v_i - v_exact(x_i, t)| / c0, for the slab ``rho_smooth_error``, the L1
     against the exact profile smoothed by the kernel (:func:`smoothed_slab_profile`: what a
-    perfect particle representation of the exact flow would have), and for the
+    perfect particle representation of the exact flow would have), for a slab whose halves move
+    apart (``centre`` given) ``rho_centre_error``, ``rho_centre_error_max`` and ``u_centre_error``,
+    the L1, Linf and velocity L1 over the particles of the double rarefaction's region alone
+    (:func:`slab_centre`: its fans and middle state, no vacuum front), and for the
     ball ``r2_error`` = <r^2> / <r^2>_exact - 1 (positions alone); NaN at t = 0 and after
     ``valid_until``, where the solution no longer holds (a longer run is not compared). Positions are
     MDAnalysis's (the box shifted to the origin): the scene's centre is at half the box.
@@ -179,6 +270,8 @@ class ExactAnalysis(AnalysisBase):
         ``profile(x, t) -> (rho, v)`` at positions ``x`` (N, d) about the centre.
     r2 : callable, optional
         ``r2(t)``: the exact mass-weighted <r^2> (the ball).
+    centre : callable, optional
+        ``centre(x, t) -> mask``: the particles of the double rarefaction's region.
     c0, rho0, m : float
     """
 
@@ -192,15 +285,17 @@ class ExactAnalysis(AnalysisBase):
         return ResultsGroup(lookup={k: ResultsGroup.ndarray_hstack for k in self._keys})
 
     def __init__(self, atomgroup, kernel, profile, r2=None, c0: float = 1.0, rho0: float = 1.0,
-                 m: float = 1.0, valid_until: float = float("inf"), smoothed=None, **kwargs):
+                 m: float = 1.0, valid_until: float = float("inf"), smoothed=None, centre=None,
+                 **kwargs):
         super().__init__(atomgroup.universe.trajectory, **kwargs)
         self._ag = atomgroup
-        self.smoothed = smoothed
+        self.smoothed, self.centre = smoothed, centre
         self.valid_until = float(valid_until)
         self.kernel, self.profile, self.r2 = kernel, profile, r2
         self.c0, self.rho0, self.m = float(c0), float(rho0), float(m)
         self._keys = tuple(k for k in SLAB_SERIES if smoothed is not None
-                           or k != "rho_smooth_error") + (BALL_SERIES if r2 is not None else ())
+                           or k != "rho_smooth_error") + (BALL_SERIES if r2 is not None else ()) \
+            + (CENTRE_SERIES if centre is not None else ())
 
     def _prepare(self):
         for k in self._keys:
@@ -227,6 +322,12 @@ class ExactAnalysis(AnalysisBase):
         if self.smoothed is not None:
             rho_bar = self.smoothed(xc, float(ts.time))
             self.results["rho_smooth_error"][row] = float(np.mean(np.abs(rho - rho_bar))) / self.rho0
+        if self.centre is not None:
+            inner = self.centre(xc, float(ts.time))
+            self.results["rho_centre_error"][row] = float(np.mean(d[inner]))
+            self.results["rho_centre_error_max"][row] = float(np.max(d[inner]))
+            self.results["u_centre_error"][row] = float(np.mean(np.sqrt(np.sum(
+                dv[inner] ** 2, axis=1)))) / self.c0
         if self.r2 is not None:
             r2 = float(np.mean(np.sum(xc * xc, axis=1)))
             self.results["r2_error"][row] = r2 / float(self.r2(float(ts.time))) - 1.0
@@ -235,19 +336,27 @@ class ExactAnalysis(AnalysisBase):
 def analyze_exact(universe, scene) -> tuple[dict, dict]:
     """:class:`ExactAnalysis` of a slab or ball scene's dump: its series by name, and units."""
     eos = scene.eos
+    centre = None
     if scene.shape == "slab":
+        u0 = scene.u0
+
         def profile(x, t):
             rho, u = slab_profile(x[:, 0], t, float(scene.side), float(eos.gamma), scene.c0,
-                                  scene.rho0)
+                                  scene.rho0, u0)
             v = np.zeros_like(x)
             v[:, 0] = u
             return rho, v
 
         def smoothed(x, t):
             return smoothed_slab_profile(x[:, 0], t, float(scene.side), float(eos.gamma),
-                                         scene.kernel, scene.c0, scene.rho0)
+                                         scene.kernel, scene.c0, scene.rho0, u0)
 
-        r2, keys, units = None, SLAB_SERIES, SLAB_UNITS
+        r2, keys, units = None, SLAB_SERIES, dict(SLAB_UNITS)
+        if u0 > 0.0:
+            def centre(x, t):
+                return slab_centre(x[:, 0], t, float(scene.side), u0)
+
+            keys, units = keys + CENTRE_SERIES, {**units, **CENTRE_UNITS}
     else:
         r0, dim = scene.ball_r0, scene.dim
 
@@ -261,6 +370,6 @@ def analyze_exact(universe, scene) -> tuple[dict, dict]:
         keys = tuple(k for k in SLAB_SERIES if k != "rho_smooth_error") + BALL_SERIES
         units = {k: u for k, u in {**SLAB_UNITS, **BALL_UNITS}.items() if k in keys}
     ana = ExactAnalysis(universe.atoms, scene.kernel, profile, r2, scene.c0, scene.rho0, scene.m,
-                        valid_until=scene.exact_compared_until, smoothed=smoothed)
+                        valid_until=scene.exact_compared_until, smoothed=smoothed, centre=centre)
     ana.run()
     return {k: ana.results[k] for k in keys}, units

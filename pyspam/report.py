@@ -41,11 +41,14 @@ def error_report(attrs: dict) -> str:
     elif "pair_style" in attrs:
         parts.append(f"forces exact ({attrs['pair_style']})")
     if "exact_rho_error_max" in attrs:
-        what = "rarefaction" if attrs.get("shape") == "slab" else "ball"
+        what = {"slab": "double rarefaction" if attrs.get("u0", 0.0) > 0 else "rarefaction"
+                }.get(attrs.get("shape"), "ball")
         parts.append(f"exact {what}: density {attrs['exact_rho_error_max']:.2g} rho0, "
                      f"velocity {attrs['exact_u_error_max']:.2g} c0 (particle means)"
                      + (f", <r^2> {attrs['exact_r2_error_max']:.2g}"
                         if "exact_r2_error_max" in attrs else "")
+                     + (f", middle {attrs['exact_rho_centre_error_max']:.2g} rho0"
+                        if "exact_rho_centre_error_max" in attrs else "")
                      + (f"; {attrs['exact_frames_beyond_window']} frames past its window not "
                         "compared" if attrs.get("exact_frames_beyond_window") else ""))
     if "reversal_error" in attrs:

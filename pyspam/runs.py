@@ -500,6 +500,8 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         attrs["exact_u_error_max"] = float(np.nanmax(series["u_error"]))
         if "r2_error" in series:
             attrs["exact_r2_error_max"] = float(np.nanmax(np.abs(series["r2_error"])))
+        if "rho_centre_error" in series:  # the double rarefaction's own region
+            attrs["exact_rho_centre_error_max"] = float(np.nanmax(series["rho_centre_error"]))
     attrs["wall_total"] = time.perf_counter() - t0
     path = write_results(run_dir / RESULTS_FILE, attrs, series, force=True, units=units)
     plot_entropy(series, run_dir / PLOT_FILE,

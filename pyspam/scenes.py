@@ -16,7 +16,7 @@ import numpy as np
 from .fields import particle_fields
 from .errors import ParameterError
 from .eos import EquationOfState, IsomorphicIdealGas, make_eos
-from .kernels import Lucy, check_finite, check_positive
+from .kernels import Lucy, check_finite, check_nonnegative, check_positive
 
 MAX_SIDE = 1024
 MAX_SIDE_3D = 128  # N = 128^3 = 2.1 million, with about 900 neighbours each at h = 6
@@ -138,15 +138,21 @@ class FreeExpansion(ReducedScene):
         The exponent of ``eos_name="polytrope"`` (> 1).
     shape : {"block", "slab", "ball"}
         ``"block"`` (default): the L x L (x L) block of the paper. ``"slab"``: a layer L thick
-        along x and ``width`` lattice spacings across (periodic in y and z), at rest, in a box 2L
-        long: two rarefaction fans into vacuum with an exact solution (:mod:`pyspam.exact`) until
-        ``exact_valid_until``; the default ``t_end`` is that time. ``"ball"``: the exact
-        expanding ball of the ideal gas (gamma = 1 + 2/d) at rest, central density rho0: the
-        block's lattice points inside its inscribed ball, moved radially to the density
-        rho0 (1 - r^2/R0^2)^(d/2), in the block's (2L)^d box, exact until its edge comes
+        along x and ``width`` lattice spacings across (periodic in y and z), at rest or with its
+        halves moving apart (``u0``), in a box 2L long: two rarefaction fans into vacuum (with
+        u0 > 0 also the double rarefaction from its middle) with an exact solution
+        (:mod:`pyspam.exact`) until ``exact_valid_until``; the default ``t_end`` is that time.
+        ``"ball"``: the exact expanding ball of the ideal gas (gamma = 1 + 2/d) at rest, central
+        density rho0: the block's lattice points inside its inscribed ball, moved radially to the
+        density rho0 (1 - r^2/R0^2)^(d/2), in the block's (2L)^d box, exact until its edge comes
         within h of the box's.
     width : int, optional
         The slab's periodic width in lattice spacings (default the smallest above 2h).
+    u0 : float, optional
+        The slab's halves move apart at -u0 (x < 0) and +u0 (x > 0), in c0 (>= 0, default 0: at
+        rest; a particle on the middle plane, odd L, stays at rest): the double rarefaction, its
+        middle state at c* = c0 - (gamma - 1) u0 / 2, empty from u0 = 2 c0/(gamma - 1) on. The
+        slab only.
     dim : {2, 3}
         Dimension. In 3D (the paper's Sec. IV end: "the three-dimensional analogue"): an L^3
         simple cubic lattice in the middle of a periodic (2L)^3 box, N = L^3, Lucy's 3D kernel;
@@ -168,6 +174,7 @@ class FreeExpansion(ReducedScene):
     dim: int = 2
     shape: str = "block"
     width: int | None = None
+    u0: float | None = None
     m: float = 1.0
     D: float = 1.0
     rho0: float = 1.0
@@ -192,8 +199,11 @@ class FreeExpansion(ReducedScene):
             least = math.floor(2.0 * float(self.h)) + 1
             set_("width", least if self.width is None else
                  check_int("width", self.width, least, MAX_SIDE))
+            set_("u0", 0.0 if self.u0 is None else check_nonnegative("u0", self.u0))
         elif self.width is not None:
             raise ParameterError("width", "left out unless the scene is the slab", self.width)
+        elif self.u0 is not None:
+            raise ParameterError("u0", "left out unless the scene is the slab", self.u0)
         if self.shape == "ball" and self.cell != "square":
             raise ParameterError("cell", "square for the ball", self.cell)
         for name in ("h", "dt"):
@@ -211,11 +221,11 @@ class FreeExpansion(ReducedScene):
         if self.t_end is None:  # the slab: as long as its exact solution holds
             set_("t_end", 2.0 if self.shape == "block" else self.exact_valid_until / self.tau)
         set_("t_end", check_positive("t-end", self.t_end))
-        if self.shape != "block":  # at rest: its energy is the lattice's own
+        if self.shape != "block":  # its energy is its initial state's own
             if self.energy is not None:
-                raise ParameterError("energy", f"left out for the {self.shape} (it starts at "
-                                     "rest)", self.energy)
-            set_("energy", self.initial_internal_energy() / self.n)
+                raise ParameterError("energy", f"left out for the {self.shape} (its initial "
+                                     "state sets it)", self.energy)
+            set_("energy", self.initial_energy() / self.n)
         elif self.energy is None:  # the gas at rest at rho0
             set_("energy", self.m * float(eos.energy_per_mass(self.rho0)))
         else:
@@ -275,7 +285,7 @@ class FreeExpansion(ReducedScene):
             return math.sqrt(max(gap * gap - self.ball_r0**2, 0.0) / self.dim) / self.c0
         from .exact import slab_valid_until
 
-        return slab_valid_until(float(self.side), float(self.eos.gamma), self.c0)
+        return slab_valid_until(float(self.side), float(self.eos.gamma), self.c0, self.u0)
 
     @property
     def exact_compared_until(self) -> float:
@@ -390,12 +400,26 @@ class FreeExpansion(ReducedScene):
                               self.m, self.tilt)["rho"]
         return self.eos.internal_energy(rho, self.m)
 
+    def _exact_velocities(self, x) -> np.ndarray:
+        """An exact scene's initial velocities: at rest, or the slab's halves at -+u0 along x."""
+        v = np.zeros_like(x)
+        if self.shape == "slab" and self.u0 > 0.0:
+            v[:, 0] = np.sign(x[:, 0]) * self.u0
+        return v
+
+    def initial_energy(self) -> float:
+        """An exact scene's total SPAM energy: its lattice's internal energy plus the kinetic
+        energy of its halves moving apart (the slab with u0 > 0)."""
+        v = self._exact_velocities(self.lattice())
+        return self.initial_internal_energy() + 0.5 * self.m * float(np.sum(v * v))
+
     def initial_state(self) -> InitialState:
         """Lattice positions and random velocities with total SPAM energy exactly N * energy (the
-        slab: at rest)."""
+        slab and the ball: their own velocities, :meth:`_exact_velocities`)."""
         x = self.lattice()
         if self.shape != "block":
-            return InitialState(x=x, v=np.zeros_like(x), box_lo=self.box_lo, box_hi=self.box_hi)
+            return InitialState(x=x, v=self._exact_velocities(x), box_lo=self.box_lo,
+                                box_hi=self.box_hi)
         rho = particle_fields(x - self.box_lo, np.zeros_like(x), self.box_extent, self.kernel,
                               self.m, self.tilt)["rho"]
         e_internal = self.eos.internal_energy(rho, self.m)
@@ -413,6 +437,8 @@ class FreeExpansion(ReducedScene):
                                               "dim", "shape", "width")}
         if self.shape != "block":
             args["energy"] = None  # the lattice's own, made again
+        if self.shape == "slab":
+            args["u0"] = self.u0
         return args
 
     @classmethod
@@ -423,6 +449,7 @@ class FreeExpansion(ReducedScene):
         """Every parameter and derived number, for the results file's attributes."""
         return {"scene": "free_expansion", "dim": self.dim, "shape": self.shape,
                 "width": "none" if self.width is None else self.width,
+                **({"u0": self.u0} if self.shape == "slab" else {}),
                 "exact_valid_until": self.exact_valid_until, "cell": self.cell,
                 "box_tilt": self.tilt, "cell_side": self.cell_side, "side": self.side, "N": self.n, "h": self.h,
                 "dt": self.dt, "t_end_tau": self.t_end, "t_end": self.steps * self.dt,

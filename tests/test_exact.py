@@ -51,6 +51,142 @@ def test_rarefaction_solves_the_flow_equations(gamma):
     assert lost == pytest.approx(gained, rel=1e-4)
 
 
+def _flow_residuals(f, x, t, gamma, eps=1e-5):
+    """The residuals of d rho/dt + d(rho u)/dx = 0 and du/dt + u du/dx + (1/rho) dP/dx = 0 for
+    P = K rho^gamma, K = c0^2/gamma (c0 = rho0 = 1), of ``f(x, t) -> (rho, u)`` by central
+    differences (gamma = 1: P = rho)."""
+    rho, u = f(x, t)
+    (rp, up), (rm, um) = f(x + eps, t), f(x - eps, t)
+    drho_dt = (f(x, t + eps)[0] - f(x, t - eps)[0]) / (2 * eps)
+    du_dt = (f(x, t + eps)[1] - f(x, t - eps)[1]) / (2 * eps)
+    dp_dx = (rp**gamma - rm**gamma) / (gamma * 2 * eps)
+    return (drho_dt + (rp * up - rm * um) / (2 * eps),
+            du_dt + u * (up - um) / (2 * eps) + dp_dx / rho)
+
+
+@pytest.mark.parametrize("gamma, u0", [(2.0, 0.5), (2.0, 1.5), (2.0, 3.0), (1.4, 1.0),
+                                       (3.0, 0.4), (3.0, 1.6), (1.0, 0.8)])
+def test_double_rarefaction_solves_the_flow_equations(gamma, u0):
+    """The double rarefaction (halves at -+u0): inside both fans and in the middle state the
+    flow equations' residuals vanish (to the central differences' 1e-7), the middle state is
+    c* = c0 - (gamma - 1) u0 / 2 at rest, the profile is continuous across the heads and tails
+    (no shock), and it conserves mass: int (rho0 - rho) dx = 2 rho0 u0 t, the mass the two
+    halves carried out through the heads. With u0 >= 2 c0/(gamma - 1) the middle is vacuum."""
+    from pyspam.exact import double_rarefaction, middle_state
+
+    t = 2.0
+    rho_star, c_star = middle_state(u0, gamma)
+    vacuum = gamma > 1 and u0 >= 2 / (gamma - 1)
+    inner = (2 / (gamma - 1) - u0) if vacuum else -c_star  # the fan's inner end, in xi
+
+    def f(x_, t_):
+        return double_rarefaction(x_, t_, gamma, u0)
+
+    head = -(u0 + 1.0)
+    fan = np.linspace(head, inner, 43)[1:-1] * t  # inside the left fan
+    for x in (fan, -fan):
+        r_mass, r_mom = _flow_residuals(f, x, t, gamma)
+        np.testing.assert_allclose(r_mass, 0.0, atol=1e-7)
+        np.testing.assert_allclose(r_mom, 0.0, atol=1e-7)
+    if not vacuum:
+        mid = np.linspace(-0.9, 0.9, 7) * c_star * t
+        rho, u = f(mid, t)
+        np.testing.assert_allclose(rho, rho_star, rtol=1e-13)
+        assert np.all(u == 0.0)
+        if gamma != 1.0:
+            assert rho_star == pytest.approx((1 - (gamma - 1) * u0 / 2) ** (2 / (gamma - 1)))
+    else:
+        rho, u = f(np.array([-0.5, 0.5]) * inner * t, t)
+        assert np.all(rho == 0.0) and u[1] == pytest.approx(-u[0])
+    for edge in (head, inner):  # continuous: a rarefaction has no jump
+        rho, u = f(np.array([edge - 1e-9, edge + 1e-9]) * t, t)
+        assert abs(rho[1] - rho[0]) < 1e-8 and abs(u[1] - u[0]) < 1e-8
+    x = np.linspace(-(u0 + 3) * t, (u0 + 3) * t, 400001)
+    rho, _ = f(x, t)
+    assert np.trapezoid(1.0 - rho, x) == pytest.approx(2 * u0 * t, rel=1e-5)
+
+
+def test_double_rarefaction_closed_form_at_gamma_2():
+    """gamma = 2, the left fan: c = (2 c0 - u0 - xi)/3, u = (2 xi + 2 c0 - u0)/3, rho = c^2
+    (c0 = rho0 = 1), between xi = -u0 - c0 and -c* = -(1 - u0/2); the right one mirrored."""
+    from pyspam.exact import double_rarefaction
+
+    u0, t = 0.5, 3.0
+    xi = np.linspace(-1.5, -0.75, 31)
+    rho, u = double_rarefaction(xi * t, t, 2.0, u0)
+    c = (2 - u0 - xi) / 3
+    np.testing.assert_allclose(rho, c**2, rtol=1e-13)
+    np.testing.assert_allclose(u, (2 * xi + 2 - u0) / 3, atol=1e-14)
+    rho_r, u_r = double_rarefaction(-xi * t, t, 2.0, u0)
+    np.testing.assert_array_equal(rho_r, rho)
+    np.testing.assert_array_equal(u_r, -u)
+
+
+def test_slab_with_halves_apart_is_exact_and_valid_until():
+    """A slab of thickness L whose halves move apart at -+u0: its profile solves the flow
+    equations in each of its four fans (the outer ones Ritter's in the frame of their half) and
+    in the middle; at u0 = 0 it is the slab at rest; the window is the heads' meeting inside a
+    half, L/(4 c0), or the fronts' across the periodic boundary, L / (2 (u0 + 2 c0/(gamma - 1))).
+    """
+    big_l, u0, t = 60.0, 0.5, 10.0
+    assert slab_valid_until(big_l, 2.0, u0=u0) == pytest.approx(big_l / 5)
+    assert slab_valid_until(big_l, 2.0, u0=0.01) < big_l / 4  # gamma = 2: the fronts first
+    assert slab_valid_until(big_l, 3.0, u0=0.5) == big_l / 4  # gamma = 3, u0 < c0: the heads
+    assert slab_valid_until(big_l, 2.0, u0=0.0) == big_l / 4
+    assert t <= slab_valid_until(big_l, 2.0, u0=u0)
+
+    def f(x_, t_):
+        return slab_profile(x_, t_, big_l, 2.0, u0=u0)
+
+    outer = big_l / 2 + u0 * t + np.linspace(-0.95, 1.95, 30) * t  # the right outer fan
+    inner = np.linspace(0.8, 1.45, 14) * t  # the right inner fan, tail 0.75 t, head 1.5 t
+    for x in (outer, -outer, inner, -inner, np.array([-3.0, 0.0, 3.0, 20.0])):
+        for r in _flow_residuals(f, x, t, 2.0):
+            np.testing.assert_allclose(r, 0.0, atol=1e-7)
+    rho, u = f(np.array([0.0, 20.0, 30.0 + 5.0 + 2.5 * t]), t)  # middle, undisturbed, vacuum
+    assert rho[0] == pytest.approx(0.5625) and u[0] == 0.0
+    assert (rho[1], u[1]) == (1.0, 0.5)
+    assert rho[2] == 0.0 and u[2] == pytest.approx(u0 + 2.5)  # free streaming from the face
+    x = np.linspace(-40, 40, 201)
+    r0, v0 = slab_profile(x, t, big_l, 2.0)
+    r_rest, v_rest = rarefaction(np.abs(x) - big_l / 2, t, 2.0)
+    np.testing.assert_array_equal(r0, r_rest)
+    np.testing.assert_array_equal(v0[r_rest > 0], (np.sign(x) * v_rest)[r_rest > 0])
+
+
+def test_double_rarefaction_in_the_slab(tmp_path):
+    """The slab's halves moving apart at -+u0 = 0.5 c0 (LAMMPS, h = 6): in the double
+    rarefaction's region (|x| < L/4 + u0 t: its two fans and the middle state, no vacuum front)
+    the particles' mean density error falls with resolution, 0.069 at L = 32 and 0.031 at
+    L = 128 measured (bounds 0.09 and 0.04, and a fall by more than 0.6x); the middle state's
+    mean particle density approaches rho* = (1 - u0/2)^2 = 0.5625 (2.6 % off at L = 128, bound
+    5 %: the velocity jump at t = 0 leaves particle-scale noise, about 0.1 c0, that decays
+    slowly); the flow is isentropic (S_lag within 0.004 measured) and energy is conserved."""
+    from pyspam.analysis import open_dump
+    from pyspam.fields import particle_fields
+    from pyspam.report import error_report
+    from pyspam.runs import expand
+
+    err = {}
+    for side in (32, 128):
+        scene = FreeExpansion(shape="slab", side=side, u0=0.5)
+        assert scene.exact_valid_until == pytest.approx(side / 5)  # L / (2 (u0 + 2 c0))
+        rep = expand(scene, tmp_path / f"L{side}")
+        s, attrs = rep.series, rep.attrs
+        assert attrs["u0"] == 0.5 and "exact double rarefaction" in error_report(attrs)
+        err[side] = s["rho_centre_error"][-1]
+        assert abs(s["S_lag"][-1] - s["S_lag"][0]) < 0.01
+        assert np.max(np.abs(s["energy_error"])) < 1e-5
+    assert err[32] < 0.09 and err[128] < 0.04 and err[128] < 0.6 * err[32]
+    u = open_dump(tmp_path / "L128" / "trajectory.lammpstrj", dt=scene.dt)
+    ts = u.trajectory[-1]
+    box = np.asarray(ts.dimensions[:2], float)
+    x = u.atoms.positions.astype(float)[:, :2]
+    rho = particle_fields(x, np.zeros_like(x), box, scene.kernel)["rho"]
+    middle = np.abs(x[:, 0] - box[0] / 2) < 0.5 * 0.75 * ts.time  # inside |x| < c* t
+    assert np.mean(rho[middle]) == pytest.approx(0.5625, rel=0.05)
+
+
 def test_slab_geometry_and_validity():
     s = FreeExpansion(shape="slab", side=64)
     assert s.width == 13 and s.n == 64 * 13  # the smallest width above 2h = 12

@@ -110,3 +110,35 @@ def test_energy_below_the_lattice_is_refused_when_the_state_is_made(energy):
     lattice's own internal energy: there is no kinetic energy to give (0.478 for side 64)."""
     with pytest.raises(ParameterError, match="^energy must be above the lattice's internal"):
         FreeExpansion(energy=energy).initial_state()
+
+
+def test_slab_halves_moving_apart():
+    """u0: the slab's halves at -+u0 along x (the middle particle of an odd L at rest), zero
+    momentum, the energy the lattice's internal energy plus N u0^2/2 (less the middle one's)."""
+    rest = FreeExpansion(shape="slab", side=33)
+    scene = FreeExpansion(shape="slab", side=33, u0=0.7)
+    st = scene.initial_state()
+    assert set(np.round(st.v[:, 0], 12)) == {-0.7, 0.0, 0.7} and np.all(st.v[:, 1] == 0.0)
+    assert np.all(st.v[st.x[:, 0] == 0.0] == 0.0)
+    assert np.all(np.sign(st.v[:, 0]) == np.sign(st.x[:, 0]))
+    np.testing.assert_allclose(st.v.sum(axis=0), 0.0, atol=1e-12)
+    moving = scene.n - scene.width
+    assert scene.energy * scene.n == pytest.approx(rest.energy * rest.n + moving * 0.49 / 2,
+                                                   rel=1e-13)
+    assert rest.u0 == 0.0 and np.all(rest.initial_state().v == 0.0)
+    assert FreeExpansion.from_arguments(scene.arguments()) == scene
+    assert scene.parameters()["u0"] == 0.7 and "u0" not in FreeExpansion().parameters()
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"shape": "slab", "u0": -0.1}, "u0 must be a finite number >= 0"),
+    ({"shape": "slab", "u0": math.nan}, "u0 must be a finite number >= 0"),
+    ({"shape": "slab", "u0": math.inf}, "u0 must be a finite number >= 0"),
+    ({"u0": 0.5}, "u0 must be left out unless the scene is the slab"),
+    ({"shape": "ball", "side": 48, "u0": 0.0}, "u0 must be left out unless the scene is the slab"),
+])
+def test_bad_u0(kw, message):
+    with pytest.raises(ParameterError) as err:
+        FreeExpansion(**kw)
+    assert str(err.value).startswith(message)
+
