@@ -145,7 +145,7 @@ class FreeExpansion(ReducedScene):
         ``"ball"``: the exact expanding ball of the ideal gas (gamma = 1 + 2/d) at rest, central
         density rho0: the block's lattice points inside its inscribed ball, moved radially to the
         density rho0 (1 - r^2/R0^2)^(d/2), in the block's (2L)^d box, exact until its edge comes
-        within h of the box's.
+        within h of the box's; its tau = 2 (2 R0)/c0, L its diameter.
     width : int, optional
         The slab's periodic width in lattice spacings (default the smallest above 2h).
     u0 : float, optional
@@ -319,7 +319,11 @@ class FreeExpansion(ReducedScene):
 
     @property
     def tau(self) -> float:
-        """Sound-traversal time: the cell side over c0 (2L/c0 for the square cell)."""
+        """Sound-traversal time tau = 2L/c0: the cell side over c0 (L the block's side or the
+        slab's thickness; 2 L a for the hexagonal cell); for the ball L is its diameter 2 R0
+        (issue 15), tau = 4 R0 / c0, about 2.83 side/c0 in 2D and 3.0 side/c0 in 3D."""
+        if self.shape == "ball":
+            return 4.0 * self.ball_r0 / self.c0
         return self.cell_side / self.c0
 
     @property

@@ -142,3 +142,12 @@ def test_bad_u0(kw, message):
         FreeExpansion(**kw)
     assert str(err.value).startswith(message)
 
+
+def test_ball_tau_is_twice_its_diameter_over_c0():
+    """The ball's sound-traversal time (issue 15): tau = 2 (2 R0)/c0, R0 its initial radius; the
+    default run still ends at the end of its exact window (t_end tau = that time)."""
+    for dim, side in ((2, 48), (3, 16)):
+        scene = FreeExpansion(shape="ball", side=side, dim=dim, h=3.0 if dim == 3 else 6.0)
+        assert scene.tau == pytest.approx(4.0 * scene.ball_r0)
+        assert scene.t_end * scene.tau == pytest.approx(scene.exact_valid_until)
+    assert FreeExpansion(shape="ball", side=48).tau == pytest.approx(4 * 34.0, rel=0.02)
