@@ -12,10 +12,11 @@ Layers (data flows one way, top to bottom):
   :mod:`pyspam.neighbours`, :mod:`pyspam.numpy_shear`, :mod:`pyspam.lyapunov` the tangent map);
 * analysis and storage: :mod:`pyspam.dump`, :mod:`pyspam.fastsum`, :mod:`pyspam.fields`,
   :mod:`pyspam.analysis`, :mod:`pyspam.exact`, :mod:`pyspam.shear_stats`, :mod:`pyspam.results`,
-  :mod:`pyspam.plots`;
+  :mod:`pyspam.rundir` (run directories opened for reading), :mod:`pyspam.plots`;
 * pipelines and studies: :mod:`pyspam.runs` and :mod:`pyspam.report`, :mod:`pyspam.shear_pipeline`,
   :mod:`pyspam.interrupt`, :mod:`pyspam.stability`, :mod:`pyspam.extremes`, :mod:`pyspam.accuracy`
-  and :mod:`pyspam.accuracy_report`, :mod:`pyspam.exact_study`, :mod:`pyspam.validate`;
+  and :mod:`pyspam.accuracy_report`, :mod:`pyspam.exact_study`, :mod:`pyspam.validate`,
+  :mod:`pyspam.movie` (the animation of a run);
 * command line: :mod:`pyspam.cli`, :mod:`pyspam.shear_cli`, :mod:`pyspam.cli_args`;
   :mod:`pyspam.errors`.
 
