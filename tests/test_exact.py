@@ -341,8 +341,10 @@ def test_bad_ball_input(tmp_path, capsys, args, needle):
 
 def test_bench_exact_quick(tmp_path, capsys):
     """pyspam bench exact --quick: the study's files, errors that fall from the coarse to the fine
-    resolution (density L1 for both cases, the ball's radius and Lagrange-Jacobi residual), and
-    the slab's Linf error that does not (the front's density floor, docs/exact.md)."""
+    resolution (density L1 for every case, the ball's radius and Lagrange-Jacobi residual; the
+    double rarefaction's own region, measured 0.069 -> 0.047; the 1D slab's, 0.023 -> 0.014;
+    the 3D ball's, 0.012 -> 0.0081), and the slab's Linf error that does not (the front's
+    density floor, docs/exact.md)."""
     import csv
     import json
 
@@ -353,13 +355,21 @@ def test_bench_exact_quick(tmp_path, capsys):
     for f in ("exact.csv", "exact_orders.csv", "exact.json", "exact.png"):
         assert (out / f).stat().st_size > 0
     rows = [r for r in csv.DictReader(open(out / "exact.csv")) if r["frame"] == "30"]
-    by = {(r["case"], int(r["L"])): {k: float(v) for k, v in r.items() if k not in ("case",)}
-          for r in rows}
+    by = {(r["case"], int(r["L"])): {k: float(v) for k, v in r.items()
+                                     if k not in ("case", "engine")} for r in rows}
     assert by[("slab", 64)]["rho_L1"] < 0.7 * by[("slab", 32)]["rho_L1"]
     assert by[("ball", 48)]["rho_L1"] < 0.5 * by[("ball", 24)]["rho_L1"]
     assert abs(by[("ball", 48)]["R_error"]) < abs(by[("ball", 24)]["R_error"]) < 0.01
     assert abs(by[("ball", 48)]["lj_residual"]) < 0.005
     assert by[("slab", 64)]["rho_Linf"] > 0.05  # the front's floor: it does not converge
+    dbl = by[("double", 32)]["rho_centre_L1"], by[("double", 64)]["rho_centre_L1"]
+    assert dbl[1] < 0.8 * dbl[0] and dbl[1] < 0.06
+    assert by[("double", 64)]["u0"] == 0.5 and by[("double", 64)]["rho_L1"] < 0.06
+    one = by[("slab-1d", 64)], by[("slab-1d", 128)]
+    assert one[0]["dim"] == 1 and one[1]["rho_L1"] < 0.75 * one[0]["rho_L1"] < 0.02
+    three = by[("ball-3d", 20)], by[("ball-3d", 24)]
+    assert three[0]["dim"] == 3 and three[1]["rho_L1"] < 0.8 * three[0]["rho_L1"] < 0.012
+    assert abs(three[1]["R_error"]) < 0.005 and abs(three[1]["lj_residual"]) < 0.005
     sweep = {float(r["h"]): float(r["rho_Linf"]) for r in rows if r["case"] == "slab-h"}
     assert set(sweep) == {4.0, 6.0} and sweep[6.0] < sweep[4.0]  # at fixed N the floor ~ 1/h
     smooth = by[("slab", 64)]["rho_smooth_L1"]
