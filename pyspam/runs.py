@@ -396,6 +396,13 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     With several ranks a signal stops every rank at the same step (within 10 steps) and a resumed
     run continues from the checkpoint, agreeing with an uninterrupted one to round-off amplified
     by chaos, not bit for bit (the ranks' summation order changes at a restart).
+
+    Examples
+    --------
+    >>> import pyspam
+    >>> report = pyspam.expand(pyspam.FreeExpansion(side=16), "runs/L16")  # doctest: +SKIP
+    >>> report.series["S_lag"][-1] - report.series["S_lag"][0]            # doctest: +SKIP
+    1.006...
     """
     from .errors import InstabilityError, Interrupted, PyspamError
     from .interrupt import StopRequest
@@ -545,6 +552,14 @@ def analyze(dump, out, *, h: float = 6.0, dt: float = 0.05, grid: float | None =
     ``dim`` defaults to the dump's: 3 if its z coordinates vary, else 2 (a 3D dump is never
     analysed as 2D: ``dim=2`` is refused for it). ``eos_name`` and ``gamma`` name the gas
     (:func:`pyspam.eos.make_eos`, sound speed 1 at rho0 = 1).
+
+    Examples
+    --------
+    >>> import pyspam
+    >>> report = pyspam.analyze("runs/L16/trajectory.lammpstrj", "again.h5",
+    ...                         h=6.0, dt=0.05)                              # doctest: +SKIP
+    >>> report.attrs["N"]                                                    # doctest: +SKIP
+    256
     """
     from .eos import make_eos
 

@@ -158,6 +158,17 @@ class FreeExpansion(ReducedScene):
         simple cubic lattice in the middle of a periodic (2L)^3 box, N = L^3, Lucy's 3D kernel;
         ``eos_name="ideal"`` is then the monatomic ideal gas P = K rho^(5/3), which runs in
         LAMMPS as an embedded-atom system. The square cell only.
+
+    Examples
+    --------
+    >>> from pyspam import FreeExpansion
+    >>> scene = FreeExpansion(side=16)
+    >>> scene.n, scene.tau, scene.steps, scene.frames
+    (256, 32.0, 1280, 41)
+    >>> FreeExpansion(side=16, h=-1.0)
+    Traceback (most recent call last):
+    ...
+    pyspam.errors.ParameterError: h must be a finite number > 0, got -1.0
     """
 
     side: int = 64

@@ -72,6 +72,16 @@ def shear(scene: Shear, out=None, *, force: bool = False, dump: bool = False,
     :class:`~pyspam.errors.Interrupted` is raised with the resume command. ``resume=True`` (see
     :func:`resume_shear`) continues ``out`` from its last checkpoint (or from the melted start, or
     the beginning, if it got no further) and gives the uninterrupted run's results bit for bit.
+
+    Examples
+    --------
+    ``pyspam.run_shear`` is this function (``pyspam.shear`` is the scene's module):
+
+    >>> import pyspam
+    >>> scene = pyspam.Shear(rate=0.1, time=20.0, side=8, dt=0.01, t_melt=5.0)
+    >>> report = pyspam.run_shear(scene, "runs/eta")                  # doctest: +SKIP
+    >>> report.attrs["eta"], report.attrs["eta_error"]                # doctest: +SKIP
+    (0.554..., 0.0051...)
     """
     from .errors import InstabilityError, Interrupted
     from .interrupt import StopRequest

@@ -49,9 +49,13 @@ def test_import_pyspam_stays_light():
     assert out.stdout.strip() == "[]"
 
 
-def test_the_package_docstring_example_runs():
-    result = doctest.testmod(pyspam, optionflags=doctest.ELLIPSIS)
-    assert result.attempted >= 3 and result.failed == 0
+@pytest.mark.parametrize("module, least", [
+    ("pyspam", 3), ("pyspam.scenes", 4), ("pyspam.runs", 2), ("pyspam.shear_pipeline", 2),
+    ("pyspam.analysis", 1), ("pyspam.kernels", 1), ("pyspam.rundir", 0), ("pyspam.movie", 0)])
+def test_the_docstring_examples_run(module, least):
+    """The examples of the API's docstrings run (those that need a run directory are skipped)."""
+    result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
+    assert result.attempted >= least and result.failed == 0
 
 
 def test_open_run_reads_what_the_command_wrote(cli_run):
