@@ -261,10 +261,13 @@ def make_movie(run, out, *, field: str = "particles", fps: float = 10.0, grid: f
     n = universe.atoms.n_atoms
     panels = list(FIELDS[:3]) if field == "all" else [field]
 
-    fig = Figure(figsize=(3.0 * len(panels) + 3.8, 3.4), dpi=dpi)
+    width = 3.0 * len(panels) + 3.8  # inches
+    fig = Figure(figsize=(width, 3.4), dpi=dpi)
     axes = fig.subplots(1, len(panels) + 1,
                         gridspec_kw={"width_ratios": [1.0] * len(panels) + [1.25]})
-    fig.subplots_adjust(left=0.02, right=0.93, bottom=0.16, top=0.84, wspace=0.12)
+    # fixed margins in inches: 0.65 on the right for the entropy axis's ticks and label
+    fig.subplots_adjust(left=0.15 / width, right=1 - 0.65 / width, bottom=0.16, top=0.84,
+                        wspace=0.12)
     ax_s = axes[-1]
     t, curves, ylabel = _curves(series, n)
     lines = [ax_s.plot([], [], style, ms=3, label=label)[0] for label, _, style in curves]
@@ -286,7 +289,7 @@ def make_movie(run, out, *, field: str = "particles", fps: float = 10.0, grid: f
     cell = "hexagonal cell drawn twice, " if float(attrs.get("box_tilt", 0.0) or 0.0) else ""
     fig.suptitle(f"free expansion, N = {n}, h = {kernel.h:g}: {cell}white above the box average",
                  fontsize=9)
-    time_text = fig.text(0.02, 0.93, "", fontsize=9)
+    time_text = ax_s.set_title("", fontsize=8)  # the frame's time, above the curves
 
     two_tone = ListedColormap(["black", "white"])
     norm = BoundaryNorm([-np.inf, 0.0, np.inf], 2)
