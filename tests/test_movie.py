@@ -159,3 +159,14 @@ def test_the_api_returns_what_it_wrote(run16, tmp_path):
     movie = make_movie(run16, tmp_path / "rho.gif", field="comoving-energy", fps=25, dpi=30)
     assert movie.frames == 41 and movie.field == "comoving-energy"
     assert movie.path == tmp_path / "rho.gif" and movie.path.stat().st_size > 1000
+
+
+def test_a_3d_run_is_refused_by_name(tmp_path, capsys):
+    run = tmp_path / "cube"
+    assert run_main_plain(["expand", "--dim", "3", "--side", "6", "--h", "4", "--quiet",
+                           "--out", run]) == 0
+    capsys.readouterr()
+    code, _, err = run_main(["movie", run, "--out", tmp_path / "m.gif", "--quiet"], capsys)
+    assert code == 2 and err == "pyspam movie: run must be a 2D run (the movie draws the xy " \
+        "plane), got 'a 3D run'\n"
+    assert not (tmp_path / "m.gif").exists()
