@@ -63,6 +63,15 @@ EXAMPLES = {
         "pyspam shear --rate 0.05 --time 100 --side 16 --out runs/eta",
         "pyspam shear --table --rates 0.1 0.05       # several rates, a Table I",
         "pyspam shear --resume runs/shear-eps0.1-001"],
+    "pyspam lyapunov": [
+        "pyspam lyapunov --side 8 --h 3                     # N = 64, the full spectrum, seconds",
+        "pyspam lyapunov --side 16 --vectors ks --equilibrium 2 --out runs/ly16",
+        "pyspam lyapunov --side 8 --seed 2 --basis-seed 1   # another start, another basis",
+        "pyspam lyapunov --resume runs/lyapunov-L16-001"],
+    "pyspam movie": [
+        "pyspam movie runs/expand-L64-001 --out expansion.gif           # particles, entropies",
+        "pyspam movie runs/expand-L64-001 --field density --out rho.mp4  # an MP4 of rho_g",
+        "pyspam movie runs/expand-L64-001 --field all --fps 5 --dpi 60 --out fig1.gif"],
 }
 
 
@@ -154,6 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--width", type=integer, default=None, metavar="W",
                    help="the slab's periodic width in lattice spacings (default the smallest "
                    "above 2h)")
+    e.add_argument("--u0", type=number, default=None, metavar="U",
+                   help="the slab's halves move apart at -U and +U (in c0; default 0, at rest): "
+                   "the double rarefaction from its middle, checked against its exact solution")
     e.add_argument("--dim", type=integer, default=2, metavar="1|2|3",
                    help="dimension (default 2); 3 runs an L^3 cube in a (2L)^3 box, the ideal gas "
                    "P ~ rho^(5/3) by default (embedded-atom in LAMMPS); 1 is a slab in the numpy "
@@ -241,6 +253,12 @@ def build_parser() -> argparse.ArgumentParser:
     add_accuracy_parser(bsub).set_defaults(run=_accuracy)
     add_exact_parser(bsub).set_defaults(run=_exact)
     add_shear_parser(sub).set_defaults(run=_shear)
+    from .lyapunov_cli import add_lyapunov_parser
+
+    add_lyapunov_parser(sub).set_defaults(run=_lyapunov)
+    from .movie import add_movie_parser
+
+    add_movie_parser(sub).set_defaults(run=_movie)
     return p
 
 
@@ -281,7 +299,7 @@ def _expand(args, command_line: str, argv) -> int:
                           frames=args.frames, seed=args.seed, grid=args.grid,
                           energy=args.energy, cell=args.cell, eos_name=args.eos,
                           gamma=args.gamma, dim=args.dim, shape=args.scene,
-                          width=args.width)
+                          width=args.width, u0=args.u0)
     report = expand(scene, args.out, engine=args.engine, integrator=args.integrator,
                     pair=args.pair, reversal=args.reversal, nprocs=args.nprocs,
                     threads=args.threads, balance=args.balance,
@@ -361,6 +379,22 @@ def _shear(args, command_line: str, argv) -> int:
     from .shear_cli import run_shear_command
 
     return run_shear_command(args, command_line, argv)
+
+
+def _movie(args, command_line: str, argv) -> int:
+    from .movie import make_movie
+
+    movie = make_movie(args.run_path, args.out, field=args.field, fps=args.fps, grid=args.grid,
+                       dpi=args.dpi, force=args.force, verbose=not args.quiet)
+    print(f"wrote {movie.path} ({movie.frames} frames, {movie.field}, "
+          f"{movie.path.stat().st_size / 1024:.0f} KB, {movie.wall:.1f} s)")
+    return 0
+
+
+def _lyapunov(args, command_line: str, argv) -> int:
+    from .lyapunov_cli import run_lyapunov_command
+
+    return run_lyapunov_command(args, command_line, argv)
 
 
 def main(argv=None) -> int:

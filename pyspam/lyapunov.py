@@ -47,6 +47,11 @@ def pair_hessian(x, box, kernel, m: float = 1.0, D: float = 1.0, pairs=None):
         pairs = neighbour_pairs(x, box, kernel.radius)
     i, j = (np.asarray(p, dtype=np.intp) for p in pairs)
     comps, r2 = pair_components(columns(x), box, i, j)
+    # only the pairs in range: a Verlet list's skin pairs (K = 0) would change the order in which
+    # the sparse matrix sums its duplicates, and so the last bits, with the list's age
+    keep = r2 < kernel.radius ** 2
+    i, j, r2 = i[keep], j[keep], r2[keep]
+    comps = [c[keep] for c in comps]
     r = np.sqrt(r2)
     amp = m * D * D
     phi1_r = -amp * kernel.f_over_r(r)                   # phi'/r
@@ -150,8 +155,10 @@ TANGENT_STEPS = {"verlet": verlet_tangent_step, "rk4": rk4_tangent_step}
 
 def random_basis(n: int, dim: int, k: int, seed: int):
     """k orthonormal random tangent vectors in the 2dN-dimensional phase space (from ``seed``), as
-    ``(dx, dv)`` of shape (N, d, k) each."""
-    q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal((2 * dim * n, k)))
+    ``(dx, dv)`` of shape (N, d, k) each. Vector i is drawn before vector i + 1 and
+    orthonormalised against the earlier ones only, so the first j vectors of a basis of k > j are
+    those of a basis of j: a partial spectrum is the beginning of the full one."""
+    q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal((k, 2 * dim * n)).T)
     return (q[: dim * n].reshape(n, dim, k).copy(), q[dim * n:].reshape(n, dim, k).copy())
 
 

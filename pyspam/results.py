@@ -45,7 +45,7 @@ def _attr(value):
 
 
 def write_results(path, attrs: dict, series: dict, *, force: bool = False,
-                  units: dict | None = None) -> Path:
+                  units: dict | None = None, groups: dict | None = None) -> Path:
     """Write ``results.h5`` atomically.
 
     Parameters
@@ -60,6 +60,9 @@ def write_results(path, attrs: dict, series: dict, *, force: bool = False,
     units : dict of str -> str, optional
         The units of the scene's own series (each a ``units`` attribute), beside
         :data:`SERIES_UNITS`; every series has a units attribute, ``""`` if neither names it.
+    groups : dict of str -> (dict of str -> array_like, dict of str -> str), optional
+        Further groups a scene writes beside ``series`` (e.g. ``lyapunov``): each a dict of
+        datasets of any shape and the units of each.
     """
     path = Path(path)
     if path.exists() and not force:
@@ -78,6 +81,11 @@ def write_results(path, attrs: dict, series: dict, *, force: bool = False,
             for k, val in series.items():
                 d = g.create_dataset(k, data=np.asarray(val))
                 d.attrs["units"] = (units or {}).get(k, SERIES_UNITS.get(k, ""))
+            for name, (data, group_units) in (groups or {}).items():
+                g = f.create_group(name)
+                for k, val in data.items():
+                    g.create_dataset(k, data=np.asarray(val)).attrs["units"] = \
+                        group_units.get(k, "")
         os.replace(tmp, path)
     finally:
         if tmp.exists():

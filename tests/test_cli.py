@@ -11,7 +11,7 @@ from pyspam import __version__, cli
 from pyspam.lammps_session import lammps_version
 
 COMMANDS = ["expand", "analyze", "validate", "shear", "bench stability", "bench accuracy",
-            "bench exact"]
+            "bench exact", "movie"]
 
 
 def test_pyspam_alone_lists_its_commands(capsys):
@@ -46,7 +46,7 @@ def test_every_command_has_help_with_examples_and_quiet(command, capsys):
     ("expand", "_expand"), ("analyze x.lammpstrj --out x.h5", "_analyze"),
     ("validate", "_validate"), ("shear --rate 0.1", "_shear"),
     ("bench stability --out d", "_stability"), ("bench accuracy --out d", "_accuracy"),
-    ("bench exact --out d", "_exact")])
+    ("bench exact --out d", "_exact"), ("movie runs/x --out x.gif", "_movie")])
 def test_every_command_runs_its_own_function(command, runner):
     """Each parser names its runner (set_defaults): no command can fall through to another's code
     (``bench stability`` once ran ``analyze``'s and died with a traceback)."""
