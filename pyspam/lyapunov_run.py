@@ -264,8 +264,8 @@ def _resume_hint(run_dir: Path) -> str:
 
 
 def lyapunov(scene: LyapunovScene, out=None, *, force: bool = False, verbose: bool = False,
-             command_line: str = "", resume: bool = False, checkpoint_every: int | None = None
-             ) -> LyapunovReport:
+             command_line: str = "", resume: bool = False, checkpoint_every: int | None = None,
+             blas_threads: int = 1) -> LyapunovReport:
     """Run ``scene`` with its tangent vectors and write ``results.h5`` in the run directory.
 
     ``results.h5``: root attributes (the scene's parameters, :func:`summary`, the energy error,
@@ -273,6 +273,10 @@ def lyapunov(scene: LyapunovScene, out=None, *, force: bool = False, verbose: bo
     A checkpoint (``checkpoint.npz``: state, tangent vectors, everything recorded) is written
     every ``checkpoint_every`` steps (default: every frame) and when SIGINT or SIGTERM arrives;
     ``resume=True`` continues from it and gives the uninterrupted run's results bit for bit.
+
+    ``blas_threads`` caps BLAS's threads for the QR steps and products (threadpoolctl): one thread
+    is faster at these sizes, and far faster when the other core is busy (OpenBLAS's threads spin:
+    N = 64 to 4 tau took 30 s with two threads beside another job, 2.2 s with one).
     """
     from .analysis import frame_quantities
     from .errors import InstabilityError, Interrupted
@@ -282,6 +286,7 @@ def lyapunov(scene: LyapunovScene, out=None, *, force: bool = False, verbose: bo
     from .results import write_json_atomic, write_npz_atomic, write_results
     from .runs import new_run_dir, progress_bar, versions
     from .spam import SpamForce
+    from threadpoolctl import threadpool_limits
 
     t0 = time.perf_counter()
     exp = scene.expansion
@@ -354,7 +359,7 @@ def lyapunov(scene: LyapunovScene, out=None, *, force: bool = False, verbose: bo
     try:
         with (progress_bar(verbose, scene.steps + scene.warmup_steps,
                            f"lyapunov N={scene.n} k={k} (steps)", "step") as progress,
-              StopRequest() as stop):
+              StopRequest() as stop, threadpool_limits(limits=blas_threads, user_api="blas")):
             def tick(t: Tangent) -> None:
                 wall = wall_prior + time.perf_counter() - tic
                 if t.state.step % every == 0 or stop.requested:
