@@ -11,7 +11,9 @@ Five exact cases (:mod:`pyspam.exact`), each run at several resolutions L at a f
 * ``double`` (gamma = 2, h = 6): the slab's halves moving apart at -+u0 = c0/2, the double
   rarefaction from its middle (middle state c* = 3 c0/4, rho* = 9 rho0/16) besides the two fans
   into vacuum; its own errors over the particles of its region, |x| < L/4 + u0 t
-  (``rho_centre_L1``, ``rho_centre_Linf``, ``u_centre_L1``), away from the vacuum fronts.
+  (``rho_centre_L1``, ``rho_centre_Linf``, ``u_centre_L1``), away from the vacuum fronts, and
+  its middle state: the mean particle density inside |x| < c* t / 2 over rho*, minus 1
+  (``rho_middle_error``).
 * ``slab-1d`` (the numpy engine, d = 1: the 1D ideal gas, gamma = 3, h = 6): the true 1D slab.
 * ``ball`` (the 2D ideal gas, gamma = 2, h = 6) and ``ball-3d`` (P ~ rho^(5/3), LAMMPS EAM,
   h = 4: at h = 6 a 3D ball's window opens only from L = 25 on, t_valid = 1.6 there and 2.2 at
@@ -74,7 +76,8 @@ TIMES = (10, 20, 30)
 OUTPUTS = ("exact.csv", "exact_orders.csv", "exact.json", "exact.png")
 COLUMNS = ("case", "dim", "engine", "L", "h", "N", "u0", "h_over_L", "frame", "t",
            "t_over_valid", "rho_L1", "rho_L2", "rho_Linf", "u_L1", "rho_smooth_L1",
-           "rho_centre_L1", "rho_centre_Linf", "u_centre_L1", "R_error", "lj_residual")
+           "rho_centre_L1", "rho_centre_Linf", "u_centre_L1", "rho_middle_error", "R_error",
+           "lj_residual")
 ERRORS = COLUMNS[COLUMNS.index("rho_L1"):]
 #: the kernel ranges of the slab at fixed N (L = 128, width 17 > 2 h for all of them)
 H_SWEEP, QUICK_H_SWEEP, H_SWEEP_SIDE, H_SWEEP_WIDTH = (3.0, 4.0, 6.0, 8.0), (4.0, 6.0), 128, 17
@@ -105,7 +108,7 @@ def _row(case: str, scene, series, k: int, engine: str = "lammps", t: float | No
             "u_L1": at("u_error"), "rho_smooth_L1": at("rho_smooth_error"),
             "rho_centre_L1": at("rho_centre_error"),
             "rho_centre_Linf": at("rho_centre_error_max"), "u_centre_L1": at("u_centre_error"),
-            "R_error": math.nan, "lj_residual": math.nan, **extra}
+            "rho_middle_error": math.nan, "R_error": math.nan, "lj_residual": math.nan, **extra}
 
 
 def _positions(run_dir: Path, dt: float, dim: int):
@@ -141,6 +144,26 @@ def _ball_rows(case: Case, scene, rep) -> list:
         big_r_exact = float(ball_radius(t, scene.ball_r0, d, scene.c0))
         rows.append(_row(case.name, scene, s, k, case.engine, t, R_error=big_r / big_r_exact - 1,
                          lj_residual=(inertia - i0 - i1 * t - energy * t * t) / inertia))
+    return rows
+
+
+def _double_rows(case: Case, scene, rep) -> list:
+    """The double rarefaction's rows: besides the errors per particle, its middle state measured,
+    the mean SPAM density of the particles inside |x| < c* t / 2 over rho* (minus 1)."""
+    from .exact import middle_state
+    from .fields import particle_fields
+
+    rho_star, c_star = middle_state(scene.u0, float(scene.eos.gamma), scene.c0, scene.rho0)
+    frames = _positions(rep.run_dir, scene.dt, scene.dim)
+    box = scene.box_extent
+    rows = []
+    for k in TIMES:
+        t, x, v = frames[k]
+        middle = np.abs(x[:, 0]) < 0.5 * c_star * t
+        rho = particle_fields(x + box / 2.0, v, box, scene.kernel)["rho"]
+        measured = float(np.mean(rho[middle])) / rho_star - 1.0 if middle.any() else math.nan
+        rows.append(_row(case.name, scene, rep.series, k, case.engine, t,
+                         rho_middle_error=measured))  # NaN: no particle there yet
     return rows
 
 
@@ -187,6 +210,8 @@ def run_exact_study(out, quick: bool = False, progress=print, *, force: bool = F
                          force=True)
             if case.ball:
                 rows += _ball_rows(case, scene, rep)
+            elif scene.u0 > 0.0:
+                rows += _double_rows(case, scene, rep)
             else:
                 rows += [_row(case.name, scene, rep.series, k, case.engine) for k in TIMES]
             if case.name in ("slab", "double") and side == sides[-1]:

@@ -365,6 +365,7 @@ def test_bench_exact_quick(tmp_path, capsys):
     dbl = by[("double", 32)]["rho_centre_L1"], by[("double", 64)]["rho_centre_L1"]
     assert dbl[1] < 0.8 * dbl[0] and dbl[1] < 0.06
     assert by[("double", 64)]["u0"] == 0.5 and by[("double", 64)]["rho_L1"] < 0.06
+    assert abs(by[("double", 64)]["rho_middle_error"]) < 0.12  # rho* = 0.5625, 7 % measured
     one = by[("slab-1d", 64)], by[("slab-1d", 128)]
     assert one[0]["dim"] == 1 and one[1]["rho_L1"] < 0.75 * one[0]["rho_L1"] < 0.02
     three = by[("ball-3d", 20)], by[("ball-3d", 24)]
