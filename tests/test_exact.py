@@ -242,6 +242,10 @@ def test_slab_in_the_numpy_engine_and_eam(tmp_path, capsys):
     (["--scene", "slab", "--energy", "1"], "--energy must be left out for the slab"),
     (["--scene", "slab", "--cell", "hex"], "--cell must be square for the slab"),
     (["--width", "20"], "--width must be left out unless the scene is the slab"),
+    (["--scene", "slab", "--u0", "-0.5"], "--u0 must be a finite number >= 0"),
+    (["--scene", "slab", "--u0", "nan"], "--u0 must be a finite number >= 0"),
+    (["--scene", "ball", "--side", "48", "--u0", "0.5"],
+     "--u0 must be left out unless the scene is the slab"),
 ])
 def test_bad_slab_input(tmp_path, capsys, args, needle):
     out = tmp_path / "run"
