@@ -279,3 +279,68 @@ def test_six_exponents_vanish_and_the_next_do_not():
     assert zero2 < 0.7 * zero1           # the six fall ...
     assert next2 > 0.8 * next1           # ... their neighbours do not
     assert next2 > 1.8 * zero2
+
+
+def _state_n(side, seed=2):
+    """A uniform fluid of side^2 particles at rho0 in a side x side box (the tests' _state)."""
+    rng = np.random.default_rng(seed)
+    box = np.full(2, float(side))
+    x = (square_lattice(side, 1.0, 0.5) + rng.uniform(-0.3, 0.3, (side**2, 2))) % box
+    return x, thermal_velocities(side**2, seed, 0.3 * side**2), box
+
+
+@pytest.mark.slow
+def test_n256_full_spectrum_symplectic_paired_and_the_partial_one_its_beginning():
+    """N = 256: the full spectrum (1024 vectors) is symplectic per QR step, sums to zero, pairs,
+    and its first 512 exponents are the --vectors ks run's."""
+    x, v, box = _state_n(16)
+    full = spectrum(x, v, box, K, dt=0.05, steps=200, qr_every=5)
+    e = np.sort(full["exponents"])[::-1]
+    assert full["sum_per_qr"] < 1e-11 and abs(e.sum()) < 1e-11 and e[0] > 0.1
+    assert np.max(np.abs(e[:50] + e[::-1][:50])) < 0.05
+    ks = spectrum(x, v, box, K, dt=0.05, steps=200, qr_every=5, n_vectors=512)
+    np.testing.assert_allclose(ks["exponents"], full["exponents"][:512], atol=1e-9)
+
+
+@pytest.mark.slow
+def test_n256_qr_interval_basis_and_two_trajectories():
+    x, v, box = _state_n(16)
+    a = spectrum(x, v, box, K, dt=0.05, steps=400, qr_every=1, n_vectors=16)
+    b = spectrum(x, v, box, K, dt=0.05, steps=400, qr_every=10, n_vectors=16)
+    np.testing.assert_allclose(a["exponents"], b["exponents"], atol=1e-9)
+    c = spectrum(x, v, box, K, dt=0.05, steps=1200, qr_every=10, n_vectors=8, seed=0)
+    d = spectrum(x, v, box, K, dt=0.05, steps=1200, qr_every=10, n_vectors=8, seed=7)
+    sc, sd = c["exponents"].sum(), d["exponents"].sum()
+    assert abs(sc - sd) < 0.01 * sc
+    # Benettin's two trajectories along the first vector
+    dt, every, blocks, d0 = 0.05, 10, 40, 1e-8
+    tan = spectrum(x, v, box, K, dt=dt, steps=every * blocks, qr_every=every, n_vectors=1)
+    dx, dv = random_basis(len(x), 2, 1, 0)
+    xa, va, xb, vb = x.copy(), v.copy(), x + d0 * dx[:, :, 0], v + d0 * dv[:, :, 0]
+    logs = []
+    for _ in range(blocks):
+        X, V = ne.sample_trajectory(xa, va, box, K, dt=dt, every=every, samples=2)
+        Xb, Vb = ne.sample_trajectory(xb, vb, box, K, dt=dt, every=every, samples=2)
+        xa, va = X[-1], V[-1]
+        sep = np.concatenate([(Xb[-1] - xa).ravel(), (Vb[-1] - va).ravel()])
+        dist = np.linalg.norm(sep)
+        logs.append(np.log(dist / d0))
+        xb = xa + (d0 / dist) * sep[: xa.size].reshape(xa.shape)
+        vb = va + (d0 / dist) * sep[xa.size:].reshape(va.shape)
+    lam_two = np.sum(logs) / (blocks * every * dt)
+    assert abs(lam_two - tan["exponents"][0]) < 1e-4 * tan["exponents"][0]
+
+
+@pytest.mark.slow
+def test_n256_rk4_and_verlet_at_second_order():
+    x, v, box = _state_n(16)
+
+    def expo(integ, dt):
+        steps = int(round(2.0 / dt))
+        return spectrum(x, v, box, K, dt=dt, steps=steps, qr_every=steps, n_vectors=8,
+                        integrator=integ)["exponents"]
+
+    ref = expo("rk4", 0.05 / 8)
+    e1 = np.max(np.abs(expo("verlet", 0.05) - ref))
+    e2 = np.max(np.abs(expo("verlet", 0.025) - ref))
+    assert 3.0 < e1 / e2 < 5.0, (e1, e2)
