@@ -20,17 +20,19 @@ Each quantity is averaged over the 10 runs of an N, with the standard error of t
 Usage::
 
     python analysis/conjecture.py [--sides 8 12 16] [--seeds 5] [--bases 2] [--h 3]
-                                  [--workers 2] [--out analysis/figures]
+                                  [--workers 1] [--quick] [--out DIR] [--runs DIR]
 
-Outputs: ``conjecture.csv`` (one row per run), ``conjecture.md`` (the table per N),
-``conjecture.png``; the runs themselves under ``<out>/runs/conjecture`` (git-ignored); runs
-already complete there are read, not redone.
+Outputs: ``conjecture-h<H>.{csv,md,json,png}`` (one row per run; the table per N); the runs
+themselves under ``<runs>/conjecture`` (default ``runs/analysis/conjecture``, git-ignored). Runs
+already complete there are read, not redone (``--reuse`` is implied), and every complete run of
+that h found there enters the tables, so a larger N can be added later with fewer runs.
+``--quick``: N = 36, one seed, two bases (seconds), just that call's runs.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
+import json
 import math
 import sys
 import time
@@ -49,7 +51,7 @@ T_EXP, T_EQ = 2.0, 2.0  # tau
 def run_one(job: tuple) -> Path:
     """One ``pyspam lyapunov`` run (skipped if already complete); its run directory."""
     side, h, seed, basis, root = job
-    from pyspam.lyapunov_run import LyapunovScene, lyapunov
+    from pyspam.lyapunov_run import LyapunovScene, run_lyapunov
     from pyspam.results import read_results
 
     out = Path(root) / f"L{side}-h{h:g}-s{seed}-b{basis}"
@@ -57,7 +59,7 @@ def run_one(job: tuple) -> Path:
         return out
     scene = LyapunovScene(side=side, h=h, t_end=T_EXP, equilibrium=T_EQ, vectors="ks",
                           seed=seed, basis_seed=basis)
-    lyapunov(scene, out, force=True,
+    run_lyapunov(scene, out, force=True,
              command_line=f"pyspam lyapunov --side {side} --h {h:g} --t-end {T_EXP:g} "
              f"--equilibrium {T_EQ:g} --vectors ks --seed {seed} --basis-seed {basis}")
     return out
@@ -164,7 +166,7 @@ def figure(rows: list[dict], path: Path) -> None:
 
 
 def markdown(summary: list[dict], h: float, wall: float) -> str:
-    lines = [f"Conjecture study, h = {h:g}: per N the mean over its runs (5 seeds x 2 tangent bases) "
+    lines = [f"Conjecture study, h = {h:g}: per N the mean over its runs (seeds x tangent bases) "
              "+- the standard error of that mean; per particle, time unit m/(D rho0).", "",
              "| N | runs | h_eq | h(0+) - h_eq | min h - h_eq | late gap h - h_eq | E = int (h - h_eq) dt "
              "| basis spread of E | Delta S_lag | corr(dS/dt, h - h_eq) | lambda_max | wall (s) |",
@@ -177,24 +179,30 @@ def markdown(summary: list[dict], h: float, wall: float) -> str:
             f"{r['h_min_expansion'] - r['h_eq']:.4f} | {pm('late_gap')} | {pm('E', 3)} | "
             f"{r['E_basis_spread']:.3f} | {pm('delta_S_lag', 3)} | {pm('corr_dS_h', 2)} | "
             f"{pm('lambda_max')} | {r['wall_s']:.0f} |")
-    lines += ["", f"ln 4 = {LN4:.4f}. Whole study {wall:.0f} s of wall time."]
+    lines += ["", f"ln 4 = {LN4:.4f}. This call: {wall:.0f} s of wall time (wall (s) above: the "
+              "runs' own MD time, summed)."]
     return "\n".join(lines) + "\n"
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--sides", type=int, nargs="+", default=[8, 12, 16])
-    p.add_argument("--seeds", type=int, default=5)
-    p.add_argument("--bases", type=int, default=2)
-    p.add_argument("--h", type=float, default=3.0)
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--out", default=str(HERE / "figures"))
-    args = p.parse_args(argv)
+    from common import parser, parse_args
+
+    p = parser(__doc__.split("\n\n")[0])
+    p.add_argument("--sides", type=int, nargs="+", default=None,
+                   help="lattice sides (default 8 12 16; --quick: 6)")
+    p.add_argument("--seeds", type=int, default=None, help="velocity seeds 1..S (default 5)")
+    p.add_argument("--bases", type=int, default=2, help="tangent bases 0..B-1 (default 2)")
+    p.add_argument("--h", type=float, default=3.0, help="Lucy kernel range (default 3)")
+    p.add_argument("--workers", type=int, default=1, help="runs at a time (default 1)")
+    args = parse_args(p, argv)
+    sides = args.sides or ([6] if args.quick else [8, 12, 16])
+    seeds = args.seeds or (1 if args.quick else 5)
     out = Path(args.out)
-    root = out / "runs" / "conjecture"
+    out.mkdir(parents=True, exist_ok=True)
+    root = Path(args.runs) / "conjecture"  # complete runs found here are always read, not redone
     root.mkdir(parents=True, exist_ok=True)
-    jobs = [(side, args.h, seed, basis, str(root)) for side in sorted(args.sides, reverse=True)
-            for seed in range(1, args.seeds + 1) for basis in range(args.bases)]
+    jobs = [(side, args.h, seed, basis, str(root)) for side in sorted(sides, reverse=True)
+            for seed in range(1, seeds + 1) for basis in range(args.bases)]
     tic = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         dirs = []
@@ -202,10 +210,18 @@ def main(argv=None) -> int:
             dirs.append(d)
             print(f"done {d.name} ({time.perf_counter() - tic:.0f} s)", file=sys.stderr, flush=True)
     wall = time.perf_counter() - tic
+    # every complete run of this h in the runs directory, this call's and earlier calls' (so that
+    # a larger N can be added with fewer seeds: --sides 24 --seeds 3 --bases 1)
+    from pyspam.results import read_results
+
+    if not args.quick:
+        dirs = sorted({*dirs, *(d for d in root.glob(f"L*-h{args.h:g}-s*-b*")
+                                if (d / "results.h5").is_file()
+                                and read_results(d / "results.h5")[0].get("complete"))})
     rows = [measure(d) for d in dirs]
     stem = f"conjecture-h{args.h:g}"
+    keys = [k for k in rows[0] if not k.startswith("_")]
     with open(out / f"{stem}.csv", "w", newline="") as fh:
-        keys = [k for k in rows[0] if not k.startswith("_")]
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         for r in rows:
@@ -213,6 +229,9 @@ def main(argv=None) -> int:
     summary = summarise(rows)
     text = markdown(summary, args.h, wall)
     (out / f"{stem}.md").write_text(text)
+    (out / f"{stem}.json").write_text(json.dumps({"h": args.h, "summary": summary,
+                                                  "runs": [{k: r[k] for k in keys} for r in rows]},
+                                                 indent=1))
     figure(rows, out / f"{stem}.png")
     print(text)
     return 0

@@ -16,8 +16,10 @@ Layers (data flows one way, top to bottom):
 * pipelines and studies: :mod:`pyspam.runs` and :mod:`pyspam.report`, :mod:`pyspam.shear_pipeline`,
   :mod:`pyspam.interrupt`, :mod:`pyspam.stability`, :mod:`pyspam.extremes`, :mod:`pyspam.accuracy`
   and :mod:`pyspam.accuracy_report`, :mod:`pyspam.exact_study`, :mod:`pyspam.validate`,
-  :mod:`pyspam.movie` (the animation of a run);
-* command line: :mod:`pyspam.cli`, :mod:`pyspam.shear_cli`, :mod:`pyspam.cli_args`;
+  :mod:`pyspam.movie` (the animation of a run), :mod:`pyspam.lyapunov_run` (the Lyapunov scene
+  and pipeline);
+* command line: :mod:`pyspam.cli`, :mod:`pyspam.shear_cli`, :mod:`pyspam.lyapunov_cli`,
+  :mod:`pyspam.cli_args`;
   :mod:`pyspam.errors`.
 
 What a run returns has one name per layer: engines return records (``LammpsRecord``,
@@ -52,6 +54,9 @@ _EXPORTS = {
     "expand": "runs", "resume": "runs", "analyze": "runs", "ExpandReport": "runs",
     "run_shear": "shear_pipeline", "shear_table": "shear_pipeline",
     "ShearReport": "shear_pipeline",
+    "LyapunovScene": "lyapunov_run", "run_lyapunov": "lyapunov_run",
+    "resume_lyapunov": "lyapunov_run", "LyapunovReport": "lyapunov_run",
+    "spectrum": "lyapunov",
     # analysis of any trajectory
     "SPAMAnalysis": "analysis", "analyze_universe": "analysis", "open_dump": "analysis",
     "frame_quantities": "analysis", "SERIES": "analysis",

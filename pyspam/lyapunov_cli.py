@@ -50,7 +50,7 @@ def add_lyapunov_parser(subparsers) -> argparse.ArgumentParser:
 
 def run_lyapunov_command(args, command_line: str = "", argv=()) -> int:
     """Run ``pyspam lyapunov`` from parsed arguments (ParameterError/PyspamError on bad input)."""
-    from .lyapunov_run import LyapunovScene, lyapunov, report_lines, resume_lyapunov
+    from .lyapunov_run import LyapunovScene, report_lines, resume_lyapunov, run_lyapunov
 
     if args.resume is not None:
         check_resume_alone(argv)
@@ -61,7 +61,7 @@ def run_lyapunov_command(args, command_line: str = "", argv=()) -> int:
                               equilibrium=args.equilibrium, vectors=args.vectors,
                               qr_every=args.qr_every, seed=args.seed, basis_seed=args.basis_seed,
                               warmup=args.warmup, frames=args.frames, integrator=args.integrator)
-        rep = lyapunov(scene, args.out, force=args.force, verbose=not args.quiet,
+        rep = run_lyapunov(scene, args.out, force=args.force, verbose=not args.quiet,
                        command_line=command_line)
         print(f"run directory: {rep.run_dir}")
     for line in report_lines(rep.attrs):

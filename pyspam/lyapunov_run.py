@@ -82,6 +82,14 @@ class LyapunovScene:
         through the equilibrium part.
     integrator : {"verlet", "rk4"}
         The trajectory's and the tangent flow's integrator (RK4: the second implementation).
+
+    Examples
+    --------
+    >>> scene = LyapunovScene(side=8, h=3.0, vectors="ks", equilibrium=1.0)
+    >>> scene.n, scene.n_vectors, scene.tau, scene.steps
+    (64, 128, 16.0, 960)
+    >>> report = run_lyapunov(scene, "runs/ly-demo")                 # doctest: +SKIP
+    >>> report.attrs["lambda_max"], report.lyapunov["h_ks"].shape      # doctest: +SKIP
     """
 
     side: int = 8
@@ -263,7 +271,7 @@ def _resume_hint(run_dir: Path) -> str:
     return f"resume with: pyspam lyapunov --resume {shlex.quote(str(run_dir))}"
 
 
-def lyapunov(scene: LyapunovScene, out=None, *, force: bool = False, verbose: bool = False,
+def run_lyapunov(scene: LyapunovScene, out=None, *, force: bool = False, verbose: bool = False,
              command_line: str = "", resume: bool = False, checkpoint_every: int | None = None,
              blas_threads: int = 1) -> LyapunovReport:
     """Run ``scene`` with its tangent vectors and write ``results.h5`` in the run directory.
@@ -424,7 +432,7 @@ def resume_lyapunov(run_dir, *, verbose: bool = False, command_line: str = "") -
                                 "complete, or stopped before its first one; start it again)")
     scene = LyapunovScene(**data["scene"])
     note = data.get("command_line", "") + (f" (resumed: {command_line})" if command_line else "")
-    return lyapunov(scene, run_dir, verbose=verbose, command_line=note, resume=True,
+    return run_lyapunov(scene, run_dir, verbose=verbose, command_line=note, resume=True,
                     checkpoint_every=data.get("checkpoint_every"))
 
 

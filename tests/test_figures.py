@@ -171,16 +171,17 @@ def test_expansion_3d_quick(dirs):
     assert png_ok(dirs[1] / "expansion_3d.png")
 
 
-def test_lyapunov_expansion_quick(dirs):
-    """analysis/lyapunov_expansion.py --quick (N = 64): the full spectrum along an expansion is
-    symplectic to round-off, chaotic, and the local KS entropy of the expanded state is positive
-    and below its value during the expansion."""
-    runs, out = dirs
-    p = subprocess.run([sys.executable, str(ANALYSIS / "lyapunov_expansion.py"), "--quick",
-                        "--out", str(out)], capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr[-3000:]
-    (r,) = load(dirs, "lyapunov_expansion.json")
-    assert r["N"] == 64 and r["sum_per_qr"] < 1e-12
-    assert r["lambda_max"] > 0.1 and 0 < r["h_ks_eq"] < r["h_ks_initial_interval"]
-    assert 0.3 < r["dS_lag"] < math.log(4)
-    assert png_ok(out / "lyapunov_expansion.png")
+def test_conjecture_quick(dirs):
+    """analysis/conjecture.py --quick (N = 36, two tangent bases): the pre-registered quantities
+    of each run, from real pyspam lyapunov runs: the equilibrium local KS entropy positive, the
+    early excess (the block tearing open) above it, the Lagrangian rise in range, and the two bases
+    of one seed agreeing on E far better than E's size."""
+    p = run_script("conjecture.py", dirs)
+    res = load(dirs, "conjecture-h3.json")
+    (row,) = res["summary"]
+    assert row["N"] == 36 and row["runs"] == 2
+    assert 0.1 < row["h_eq"] < 0.4 and row["h_t0"] > row["h_eq"]
+    assert 0.3 < row["delta_S_lag"] < math.log(4)
+    assert row["E_basis_spread"] < 0.1
+    assert all(r["energy_error_max"] < 1e-3 for r in res["runs"])
+    assert png_ok(dirs[1] / "conjecture-h3.png") and "| 36 | 2 |" in p.stdout

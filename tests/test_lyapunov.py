@@ -242,14 +242,15 @@ def test_largest_exponent_against_two_nearby_trajectories():
             va + (d0 / d) * sep[xa.size:].reshape(va.shape)
     lam_two = np.sum(logs) / (blocks * every * dt)
     assert tan["exponents"][0] > 0.1
-    assert abs(lam_two - tan["exponents"][0]) < 1e-4 * tan["exponents"][0] + 1e-6
+    # measured 1.3e-8 relative: the nonlinear terms are O(d0) = 1e-8
+    assert abs(lam_two - tan["exponents"][0]) < 1e-6 * tan["exponents"][0]
 
 
 def test_a_cold_stable_lattice_is_nearly_integrable():
     """The square lattice filling its box is a stable equilibrium at h = 2.5 (the Hessian is
     positive semi-definite there; at h = 3 it is not): with velocities of 1e-5, the motion is
-    harmonic, tangent vectors grow at most linearly, and the exponents are of order ln(T)/T and
-    falling with T, against 0.2-0.3 in the fluid."""
+    harmonic, tangent vectors grow at most linearly, and the largest exponent is below ln(T)/T and
+    falling with T (measured 0.042 at T = 20, 0.025 at T = 80), against 0.3 in the fluid."""
     kern = Lucy(2.5)
     x = square_lattice(8, 1.0, 0.5)
     assert np.linalg.eigvalsh(pair_hessian(x, BOX, kern).toarray())[0] > -1e-12
@@ -257,8 +258,11 @@ def test_a_cold_stable_lattice_is_nearly_integrable():
     short = spectrum(x, v, BOX, kern, dt=0.05, steps=400, qr_every=10, n_vectors=8)
     long = spectrum(x, v, BOX, kern, dt=0.05, steps=1600, qr_every=10, n_vectors=8)
     t = 1600 * 0.05
-    assert long["exponents"][0] < 2 * np.log(t) / t
-    assert long["exponents"][0] < 0.6 * short["exponents"][0]
+    assert long["exponents"][0] < np.log(t) / t
+    assert long["exponents"][0] < 0.7 * short["exponents"][0]
+    xf, vf = _state()
+    fluid = spectrum(xf, vf, BOX, kern, dt=0.05, steps=1600, qr_every=10, n_vectors=1)
+    assert long["exponents"][0] < 0.15 * fluid["exponents"][0]
 
 
 @pytest.mark.slow

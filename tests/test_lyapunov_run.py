@@ -12,7 +12,7 @@ import pytest
 
 from helpers import run_cli, run_main
 from pyspam.errors import InstabilityError, ParameterError
-from pyspam.lyapunov_run import LyapunovScene, lyapunov
+from pyspam.lyapunov_run import LyapunovScene, run_lyapunov
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +60,7 @@ def test_ks_vectors_give_the_beginning_of_the_full_spectrum(full_run, tmp_path):
     round-off (same trajectory, same basis), h_ks the same series, h_positive not available."""
     out, _ = full_run
     scene = LyapunovScene(side=8, h=3.0, equilibrium=0.5, vectors="ks")
-    rep = lyapunov(scene, tmp_path / "ks")
+    rep = run_lyapunov(scene, tmp_path / "ks")
     with h5py.File(out / "results.h5") as f:
         full = {k: f["lyapunov"][k][()] for k in ("exponents", "h_ks")}
     assert rep.lyapunov["exponents"].shape == (128,)
@@ -117,7 +117,7 @@ def test_the_energy_guard_stops_and_marks_the_result_invalid(tmp_path, capsys):
     with h5py.File(tmp_path / "bad" / "results.h5") as f:
         assert f.attrs["valid"] == 0 and "energy error" in f.attrs["invalid_reason"]
     with pytest.raises(InstabilityError):
-        lyapunov(LyapunovScene(side=8, dt=0.6), tmp_path / "bad2")
+        run_lyapunov(LyapunovScene(side=8, dt=0.6), tmp_path / "bad2")
 
 
 @pytest.mark.parametrize("argv, message", [
