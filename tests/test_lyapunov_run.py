@@ -141,3 +141,12 @@ def test_the_scene_validates_in_python_too():
         LyapunovScene(vectors="7.5")
     assert LyapunovScene(side=8, vectors="ks").n_vectors == 128
     assert LyapunovScene(side=8, vectors="12").n_vectors == 12
+
+
+def test_progress_bar_and_quiet(tmp_path, capsys):
+    """A progress bar on stderr while it runs (MDAnalysis's, over the steps), none with --quiet."""
+    argv = ["lyapunov", "--side", 4, "--t-end", 0.5, "--vectors", "ks"]
+    code, out, err = run_main([*argv, "--out", tmp_path / "a"], capsys)
+    assert code == 0 and "lyapunov N=16 k=32 (steps)" in err and "100%" in err
+    code, out, err = run_main([*argv, "--quiet", "--out", tmp_path / "b"], capsys)
+    assert code == 0 and err == "" and "largest exponent" in out
