@@ -124,6 +124,22 @@ def summarise(rows: list[dict]) -> list[dict]:
     return out
 
 
+def fit_in_side(summary: list[dict]) -> dict:
+    """E against the lattice side L by weighted least squares, E = a + b L (the expansion lasts
+    2 tau = 4 L / c0, so a deficit of h of fixed depth and a duration proportional to tau gives
+    b != 0): a, b and their standard errors; NaN with fewer than three sizes."""
+    if len(summary) < 3:
+        return {"a": math.nan, "a_se": math.nan, "b": math.nan, "b_se": math.nan}
+    L = np.sqrt([r["N"] for r in summary])
+    y = np.array([r["E"] for r in summary])
+    w = 1.0 / np.array([r["E_se"] for r in summary]) ** 2
+    A = np.stack([np.ones_like(L), L], axis=1)
+    cov = np.linalg.inv(A.T @ (w[:, None] * A))
+    a, b = cov @ (A.T @ (w * y))
+    return {"a": float(a), "a_se": float(math.sqrt(cov[0, 0])), "b": float(b),
+            "b_se": float(math.sqrt(cov[1, 1]))}
+
+
 def figure(rows: list[dict], path: Path) -> None:
     import matplotlib
 
@@ -179,6 +195,10 @@ def markdown(summary: list[dict], h: float, wall: float) -> str:
             f"{r['h_min_expansion'] - r['h_eq']:.4f} | {pm('late_gap')} | {pm('E', 3)} | "
             f"{r['E_basis_spread']:.3f} | {pm('delta_S_lag', 3)} | {pm('corr_dS_h', 2)} | "
             f"{pm('lambda_max')} | {r['wall_s']:.0f} |")
+    fit = fit_in_side(summary)
+    if math.isfinite(fit["b"]):
+        lines += ["", f"E against the side L (weighted least squares over the sizes): E = "
+                  f"{fit['a']:.2f} +- {fit['a_se']:.2f} + ({fit['b']:.4f} +- {fit['b_se']:.4f}) L."]
     lines += ["", f"ln 4 = {LN4:.4f}. This call: {wall:.0f} s of wall time (wall (s) above: the "
               "runs' own MD time, summed)."]
     return "\n".join(lines) + "\n"
@@ -230,6 +250,7 @@ def main(argv=None) -> int:
     text = markdown(summary, args.h, wall)
     (out / f"{stem}.md").write_text(text)
     (out / f"{stem}.json").write_text(json.dumps({"h": args.h, "summary": summary,
+                                                  "fit_E_in_L": fit_in_side(summary),
                                                   "runs": [{k: r[k] for k in keys} for r in rows]},
                                                  indent=1))
     figure(rows, out / f"{stem}.png")
