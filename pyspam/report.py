@@ -59,5 +59,6 @@ def error_report(attrs: dict) -> str:
     times.append(f"analysis {attrs['wall_analysis']:.1f} s")
     if "wall_total" in attrs:
         times.append(f"total {attrs['wall_total']:.1f} s")
-    method = f"{attrs['method']}: " if "method" in attrs else ""
-    return f"{method}error: " + "; ".join(parts) + " | run time: " + ", ".join(times)
+    # "method: error: ..." read like a failure; the method, then its errors, then its times
+    method = f"{attrs['method']} | " if "method" in attrs else ""
+    return method + "; ".join(parts) + " | run time: " + ", ".join(times)

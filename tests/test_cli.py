@@ -76,3 +76,18 @@ def test_help_examples_exist_for_every_parser():
 
     walk(cli.build_parser())
     assert set(progs) == set(cli.EXAMPLES)
+
+
+def test_the_error_line_names_the_method_then_its_errors_then_its_times():
+    """One line, errors next to run times; the method is not followed by "error:" (which read
+    like a failure)."""
+    from pyspam.report import error_report
+
+    line = error_report({"method": "lammps-verlet-table-linear-20000", "energy_error_max": 1.3e-6,
+                         "md_energy_error_max": 1.2e-6, "engine": "lammps",
+                         "pair_style": "table linear 20000", "table_force_error": 1e-4,
+                         "table_energy_error": 4.2e-7, "wall_md": 8.14, "wall_analysis": 0.71,
+                         "wall_total": 9.3})
+    assert line == ("lammps-verlet-table-linear-20000 | energy error 1.3e-06 (analysis of the "
+                    "float32 dump); 1.2e-06 (lammps float64); table error 1.0e-04 force, 4.2e-07 "
+                    "energy | run time: MD 8.1 s, analysis 0.7 s, total 9.3 s")
