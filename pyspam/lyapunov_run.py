@@ -174,7 +174,8 @@ class LyapunovScene:
         return asdict(self)
 
     def parameters(self) -> dict:
-        return {**self.arguments(), "N": self.n, "tau": self.tau, "n_vectors": self.n_vectors,
+        return {"scene": "lyapunov", **self.arguments(), "N": self.n, "tau": self.tau,
+                "n_vectors": self.n_vectors,
                 "qr_interval": self.qr_every * self.dt, "steps": self.steps,
                 "warmup_steps": self.warmup_steps, "expansion_steps": self.expansion_steps,
                 "frame_every": self.frame_every, "engine": "numpy",

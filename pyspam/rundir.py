@@ -47,6 +47,9 @@ class Run:
         ``run.series["S_lag"]``); their units are in :attr:`units`.
     units : dict of str -> str
         The ``units`` attribute of each series (reduced units, never converted).
+    lyapunov : dict of str -> ndarray
+        The ``lyapunov`` group of a ``pyspam lyapunov`` run (``exponents``, ``local``, ``h_ks``,
+        ...; :mod:`pyspam.lyapunov_run`), empty for any other run.
     parameters : dict
         ``run.json``: the scene's arguments, the options and the command line it was started
         with; empty for a results file of ``pyspam analyze``.
@@ -64,6 +67,9 @@ class Run:
                 group = f["series"]
                 self.series = {k: d[()] for k, d in group.items()}
                 self.units = {k: str(d.attrs.get("units", "")) for k, d in group.items()}
+                # a scene's further groups (``pyspam lyapunov``: the spectrum, local exponents)
+                self.lyapunov = ({k: d[()] for k, d in f["lyapunov"].items()}
+                                 if "lyapunov" in f else {})
         except (OSError, KeyError) as exc:
             raise DumpError(f"run: cannot read {str(self.results_file)!r} as a pyspam results "
                             f"file ({' '.join(str(exc).split())})") from None
@@ -73,10 +79,11 @@ class Run:
 
     @property
     def kind(self) -> str:
-        """``"expand"`` (a free expansion), ``"shear"`` or ``"analysis"`` (``pyspam analyze``)."""
+        """``"expand"`` (a free expansion), ``"shear"``, ``"lyapunov"`` or ``"analysis"``
+        (``pyspam analyze``)."""
         scene = self.attrs.get("scene", "")
-        if scene == "shear":
-            return "shear"
+        if scene in ("shear", "lyapunov"):
+            return scene
         if scene == "free_expansion":
             return "expand"
         return "analysis"
@@ -118,8 +125,9 @@ class Run:
         return {p.stem: p for p in sorted(self.path.glob("*.png")) if not p.name.startswith(".")}
 
     def scene(self):
-        """The scene the run was started with (:class:`~pyspam.scenes.FreeExpansion` or
-        :class:`~pyspam.shear.Shear`), rebuilt and validated from ``run.json``."""
+        """The scene the run was started with (:class:`~pyspam.scenes.FreeExpansion`,
+        :class:`~pyspam.shear.Shear` or :class:`~pyspam.lyapunov_run.LyapunovScene`), rebuilt and
+        validated from ``run.json``."""
         scene = self.parameters.get("scene")
         if not isinstance(scene, dict):
             raise ParameterError("run", "a run directory with its run.json (pyspam analyze "
@@ -128,6 +136,10 @@ class Run:
             from .shear import Shear
 
             return Shear.from_arguments(scene)
+        if self.kind == "lyapunov":
+            from .lyapunov_run import LyapunovScene
+
+            return LyapunovScene(**scene)
         from .scenes import FreeExpansion
 
         return FreeExpansion.from_arguments(scene)

@@ -150,3 +150,13 @@ def test_progress_bar_and_quiet(tmp_path, capsys):
     assert code == 0 and "lyapunov N=16 k=32 (steps)" in err and "100%" in err
     code, out, err = run_main([*argv, "--quiet", "--out", tmp_path / "b"], capsys)
     assert code == 0 and err == "" and "largest exponent" in out
+
+
+def test_open_run_reads_a_lyapunov_run(full_run):
+    import pyspam
+
+    out, _ = full_run
+    run = pyspam.open_run(out)
+    assert run.kind == "lyapunov" and run.complete and run.n == 64
+    assert run.lyapunov["exponents"].shape == (256,) and "S_lag" in run.series
+    assert run.scene() == LyapunovScene(side=8, h=3.0, equilibrium=0.5)
