@@ -1,0 +1,173 @@
+"""Benchmark (issue 17): the whole pipeline against bare LAMMPS running the same MD, process
+against process.
+
+``pyspam expand --quiet`` (defaults, or ``--side``/``--t-end`` given here) in a fresh process,
+against a fresh Python that loads the LAMMPS module (with the MPI library it links to, the one
+step it cannot do without) and runs that very run's own ``in.lammps`` with the dump, the restart
+files, ``pair_write``, the energy guard and the thermo output removed and all its ``run``
+commands merged into one. Both are timed from outside, start to exit (``time.perf_counter``
+around ``subprocess.run``). One warm-up pair, then ``--pairs`` alternating pairs (pyspam first,
+then bare); the machine's 1-minute load (``os.getloadavg``) is recorded before and after each
+process. The ratio is taken pair by pair (pyspam / bare of the same pair); the table gives
+medians and ranges. Extra settings (``--setting skin=0.5`` ...) are not taken: this measures the
+pipeline as a user runs it.
+
+``--compare DIR`` adds, to every round, the same ``pyspam expand`` run from another checkout
+(``PYTHONPATH=DIR``; for instance ``git worktree add /tmp/perf_base <commit>``), so that a change
+is measured against the code before it under the same load: each round is then pyspam, the
+other checkout, bare.
+
+Usage::
+
+    python benchmarks/overhead.py [--side 64] [--t-end T] [--pairs 3] [--large] [--json FILE]
+                                  [--pyspam-args "--np 2"] [--compare DIR]
+
+``--large`` runs N = 65536 (side 256) instead (to 2 tau unless ``--t-end``: about 10 minutes a
+process here).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shlex
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+VENV_BIN = Path(sys.executable).parent
+PYSPAM = str(VENV_BIN / "pyspam")
+
+#: in.lammps lines a bare run leaves out (outputs and checks the pipeline adds)
+DROP = re.compile(r"^(dump|dump_modify|undump|write_restart|pair_write|thermo|thermo_style|"
+                  r"thermo_modify|fix\s+guard|variable\s+(e_drift|unstable))\b")
+RUN = re.compile(r"^run\s+(\d+)")
+
+BARE = r"""
+import ctypes, importlib.metadata, sys
+for f in importlib.metadata.files("mpich") or ():
+    if str(f).endswith("libmpi.so.12"):
+        ctypes.CDLL(str(f.locate()), mode=ctypes.RTLD_GLOBAL)
+from lammps import lammps
+lmp = lammps(cmdargs=["-screen", "none", "-nocite"])
+lmp.file("bare.in")
+lmp.close()
+"""
+
+
+def bare_input(in_lammps: str) -> str:
+    """The run's own commands minus outputs and checks, its runs merged into one."""
+    lines, steps = [], 0
+    for line in in_lammps.splitlines():
+        s = line.strip()
+        if not s or s.startswith("#") or DROP.match(s):
+            continue
+        m = RUN.match(s)
+        if m:
+            steps += int(m.group(1))
+            continue
+        lines.append(s)
+    return "\n".join(lines + [f"run {steps}"]) + "\n"
+
+
+def timed(cmd, cwd, env=None) -> dict:
+    load0 = os.getloadavg()[0]
+    tic = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                          text=True)
+    wall = time.perf_counter() - tic
+    load1 = os.getloadavg()[0]
+    if proc.returncode:
+        raise SystemExit(f"{shlex.join(cmd)} failed ({proc.returncode}): {proc.stderr[-2000:]}")
+    return {"wall": wall, "load_before": load0, "load_after": load1}
+
+
+def med_range(values) -> str:
+    return f"{statistics.median(values):.3f} ({min(values):.3f}-{max(values):.3f})"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--side", type=int, default=None)
+    p.add_argument("--t-end", type=float, default=None)
+    p.add_argument("--pairs", type=int, default=3)
+    p.add_argument("--large", action="store_true", help="N = 65536 (side 256)")
+    p.add_argument("--pyspam-args", default="", help="extra arguments for pyspam expand")
+    p.add_argument("--compare", default=None, metavar="DIR",
+                   help="also run pyspam from this checkout (PYTHONPATH) in every round")
+    p.add_argument("--json", default=None)
+    p.add_argument("--keep", default=None, help="keep the work directory here")
+    args = p.parse_args(argv)
+    side = args.side or (256 if args.large else None)
+    extra = (["--side", str(side)] if side else []) + \
+        (["--t-end", repr(args.t_end)] if args.t_end is not None else []) + \
+        shlex.split(args.pyspam_args)
+    work = Path(args.keep or tempfile.mkdtemp(prefix="pyspam-overhead-"))
+    work.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "1"))
+
+    def pyspam_run(tag, checkout=None):
+        out = work / f"run-{tag}"
+        run_env = env if checkout is None else dict(env, PYTHONPATH=str(Path(checkout).resolve()))
+        return timed([PYSPAM, "expand", "--quiet", "--out", str(out), "--force", *extra],
+                     cwd=work, env=run_env), out
+
+    # the warm-up pyspam run also gives the in.lammps the bare run replays
+    warm, out = pyspam_run("warm")
+    bare_dir = work / "bare"
+    bare_dir.mkdir(exist_ok=True)
+    for f in ("initial.data", "lucy.table"):
+        shutil.copy(out / f, bare_dir / f)
+    (bare_dir / "bare.in").write_text(bare_input((out / "in.lammps").read_text()))
+    bare_cmd = [sys.executable, "-c", BARE]
+    timed(bare_cmd, cwd=bare_dir, env=env)
+    rows = []
+    if args.compare:
+        pyspam_run("warm-other", args.compare)
+    for k in range(args.pairs):
+        a, _ = pyspam_run(k % 2)
+        row = {"pyspam": a}
+        if args.compare:
+            row["other"], _ = pyspam_run(f"other-{k % 2}", args.compare)
+        b = timed(bare_cmd, cwd=bare_dir, env=env)
+        row.update(bare=b, ratio=a["wall"] / b["wall"])
+        if args.compare:
+            row["ratio_other"] = row["other"]["wall"] / b["wall"]
+        rows.append(row)
+        print(f"round {k + 1}: " + ", ".join(
+            f"{w} {row[w]['wall']:.3f} s (load {row[w]['load_before']:.2f}->"
+            f"{row[w]['load_after']:.2f})" for w in ("pyspam", "other", "bare") if w in row)
+            + f", ratio {row['ratio']:.3f}"
+            + (f", other's ratio {row['ratio_other']:.3f}" if args.compare else ""), flush=True)
+    attrs = json.loads((out / "run.json").read_text())
+    n = (side or 64) ** 2
+    loads = [r[w][x] for r in rows for w in ("pyspam", "other", "bare") if w in r
+             for x in ("load_before", "load_after")]
+    print(f"\nN = {n}, pyspam expand --quiet {shlex.join(extra)}, {args.pairs} rounds after a "
+          f"warm-up; load {min(loads):.2f}-{max(loads):.2f}\n")
+    print("| what | wall (s), median (range) |\n|---|---|")
+    what = " ".join(["pyspam expand --quiet", *map(shlex.quote, extra)])
+    print(f"| `{what}` | {med_range([r['pyspam']['wall'] for r in rows])} |")
+    if args.compare:
+        print(f"| the same from {args.compare} | "
+              f"{med_range([r['other']['wall'] for r in rows])} |")
+    print(f"| bare LAMMPS, same MD | {med_range([r['bare']['wall'] for r in rows])} |")
+    print(f"| ratio (round by round) | **{med_range([r['ratio'] for r in rows])}** |")
+    if args.compare:
+        print(f"| ratio of {args.compare} | {med_range([r['ratio_other'] for r in rows])} |")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"n": n, "extra": extra, "rows": rows,
+                                               "warm": warm, "run": attrs}, indent=1))
+    if not args.keep:
+        shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
