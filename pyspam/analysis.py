@@ -36,33 +36,22 @@ import numpy as np
 from MDAnalysis.analysis.base import AnalysisBase, Results
 from MDAnalysis.analysis.results import ResultsGroup
 
-from .dump import FastDumpReader
+from .dump_reader import FastDumpReader
 from .eos import EquationOfState, IsomorphicIdealGas
 from .errors import DumpError, ParameterError, PyspamError
 from .fields import (check_box, check_tilt, grid_fields, grid_fields_numpy, grid_shape,
                      hex_as_rectangle, particle_fields, particle_fields_pairs, particle_pairs, wrap)
 from .kernels import Lucy
+from .series import PER_FRAME, SERIES, conclude_series, entropies_defined
 
-#: per-frame quantities written as the ``series`` group of results.h5 (an interface: keep names)
-#: the analysis, and the field sums of :mod:`pyspam.fields` that callers import from here
+#: the analysis (SERIES and PER_FRAME: :mod:`pyspam.series`), and the field sums of :mod:`pyspam.fields` that callers import from here
 __all__ = ["SERIES", "PER_FRAME", "BACKENDS", "SPAMAnalysis", "analyze_universe", "open_dump",
-           "frame_quantities", "grid_entropy", "entropies_defined", "default_eos", "check_box",
+           "frame_quantities", "timestep_row", "conclude_series", "grid_entropy",
+           "entropies_defined", "default_eos", "check_box",
            "check_tilt",
            "grid_fields", "grid_fields_numpy", "grid_shape", "hex_as_rectangle", "particle_fields",
            "particle_fields_pairs", "particle_pairs", "wrap"]
 
-SERIES = ("step", "time", "t_over_tau", "S_lab", "S_lag", "S_grid", "S_gibbs", "E_total",
-          "E_internal", "K_lab", "K_comoving", "pairs_per_particle", "energy_error")
-
-
-def entropies_defined(eos: EquationOfState, dim: int = 2) -> bool:
-    """Whether the entropies S = mean ln[(e + comoving kinetic energy per mass) / rho] (and the
-    grid and Gibbs forms) are those of the fluid: only if ``eos`` is the monatomic ideal gas's
-    isentrope in ``dim`` dimensions, gamma = 1 + 2/dim (the paper's gas in 2D). For another
-    barotropic gas the particles carry no thermodynamic temperature of that form; the analysis
-    then reports the energies only (internal, comoving, lab; the heat is the fall of the internal
-    energy)."""
-    return eos.ideal_gas_dim == dim
 
 
 def default_eos(m: float = 1.0, eos: EquationOfState | None = None) -> EquationOfState:
@@ -157,10 +146,6 @@ def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, eos: EquationOfSta
     return out
 
 
-#: series computed frame by frame (the rest, t_over_tau and energy_error, follow from them)
-PER_FRAME = tuple(k for k in SERIES if k not in ("t_over_tau", "energy_error"))
-
-
 class SPAMAnalysis(AnalysisBase):
     """SPAM densities, energies and entropies of every frame of a trajectory with velocities.
 
@@ -238,33 +223,38 @@ class SPAMAnalysis(AnalysisBase):
             self.results[k] = np.full(self.n_frames, np.nan)
 
     def _single_frame(self):
-        ts = self._ts
-        if not ts.has_velocities:
-            raise DumpError(f"dump: frame {ts.frame} has no velocities (the analysis needs vx, vy)")
-        x, v = self._ag.positions, self._ag.velocities
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
-            raise DumpError(f"dump: frame {ts.frame} (step {ts.data.get('step', '?')}) has "
-                            "non-finite positions or velocities")
-        a, b, c, _, _, gamma = (float(d) for d in ts.dimensions)
-        g = math.radians(gamma)
-        box = (a, b) if gamma == 90.0 else (a, b * math.sin(g))
-        tilt = 0.0 if gamma == 90.0 else b * math.cos(g)
-        if self.kernel.dim == 3:
-            box = (a, b, c)
-        elif self.kernel.dim == 1:
-            box = (a,)
-        q = frame_quantities(x, v, box, self.kernel, self.m, self.eos, self.grid_spacing, tilt)
-        row = self._frame_index
-        for k, val in q.items():
-            self.results[k][row] = val
-        self.results["step"][row] = ts.data.get("step", ts.frame)
-        self.results["time"][row] = ts.time
+        row = timestep_row(self._ts, self._ag.positions, self._ag.velocities, self.kernel,
+                           self.m, self.eos, self.grid_spacing)
+        for k, val in row.items():
+            self.results[k][self._frame_index] = val
 
     def _conclude(self):
-        r = self.results
-        r["step"] = r["step"].astype(np.int64)
-        r["t_over_tau"] = r["time"] / self.tau if self.tau else np.full(len(r["time"]), np.nan)
-        r["energy_error"] = (r["E_total"] - r["E_total"][0]) / r["E_total"][0]
+        conclude_series(self.results, self.tau)
+
+
+def timestep_row(ts, x, v, kernel: Lucy, m: float, eos: EquationOfState,
+                 grid_spacing: float | None) -> dict:
+    """The :data:`PER_FRAME` values of one MDAnalysis Timestep ``ts`` whose particles have
+    positions ``x`` and velocities ``v``: :func:`frame_quantities` with the box read from
+    ``ts.dimensions``, and the frame's step and time. :class:`SPAMAnalysis` and the concurrent
+    analysis (:mod:`pyspam.analysis_worker`) both compute a frame through this."""
+    if not ts.has_velocities:
+        raise DumpError(f"dump: frame {ts.frame} has no velocities (the analysis needs vx, vy)")
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+        raise DumpError(f"dump: frame {ts.frame} (step {ts.data.get('step', '?')}) has "
+                        "non-finite positions or velocities")
+    a, b, c, _, _, gamma = (float(d) for d in ts.dimensions)
+    g = math.radians(gamma)
+    box = (a, b) if gamma == 90.0 else (a, b * math.sin(g))
+    tilt = 0.0 if gamma == 90.0 else b * math.cos(g)
+    if kernel.dim == 3:
+        box = (a, b, c)
+    elif kernel.dim == 1:
+        box = (a,)
+    q = frame_quantities(x, v, box, kernel, m, eos, grid_spacing, tilt)
+    q["step"] = ts.data.get("step", ts.frame)
+    q["time"] = ts.time
+    return q
 
 
 def open_dump(path, dt: float = 1.0):

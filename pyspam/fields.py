@@ -24,7 +24,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .errors import ParameterError
 from .fastsum import grid_sums, lucy_sums
@@ -64,6 +63,8 @@ def particle_pairs(x, box, cutoff: float):
     r : ndarray, shape (M,)
     """
     # unbalanced tree with big leaves: 2x faster on the lattice-like states of this problem
+    from scipy.spatial import cKDTree  # the numpy references' only (its import: 0.2 s)
+
     tree = cKDTree(x, leafsize=64, boxsize=box, balanced_tree=False, compact_nodes=False)
     pairs = tree.query_pairs(cutoff, output_type="ndarray")
     i, j = pairs[:, 0], pairs[:, 1]

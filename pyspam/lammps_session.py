@@ -334,10 +334,9 @@ def write_data_file(path, x, v, box_lo, box_hi, tilt: float = 0.0) -> None:
 def check_close_pairs(x, box_lo, box_hi, pair, tilt: float = 0.0) -> None:
     """Refuse, before LAMMPS starts, a state LAMMPS cannot evaluate: a pair closer than the table's
     first point (LAMMPS would abort), or exactly coincident particles for Lepton (NaN force)."""
-    from scipy.spatial import cKDTree
-
-    from .fields import hex_as_rectangle, wrap
     from .errors import PyspamError
+    from .fields import hex_as_rectangle, wrap
+    from .neighbours import neighbour_pairs  # numpy's cell list: scipy's import cost 0.2 s here
 
     r_min = getattr(pair, "r_inner", 0.0)
     box = np.asarray(box_hi, float) - np.asarray(box_lo, float)
@@ -345,11 +344,11 @@ def check_close_pairs(x, box_lo, box_hi, pair, tilt: float = 0.0) -> None:
     if tilt:
         xw, box = hex_as_rectangle(xw, box, tilt)  # pairs appear twice there: only counts change
     xw = wrap(xw, box)
-    close = cKDTree(xw, boxsize=box).query_pairs(max(r_min, 1e-12), output_type="ndarray")
-    if len(close):
-        i, j = close[0]
+    close_i, close_j = neighbour_pairs(xw, box, max(r_min, 1e-12))
+    if len(close_i):
+        i, j = close_i[0], close_j[0]
         raise PyspamError(
-            f"particles {i + 1} and {j + 1} (and {len(close) - 1} more pairs) are closer than "
+            f"particles {i + 1} and {j + 1} (and {len(close_i) - 1} more pairs) are closer than "
             f"{max(r_min, 1e-12):g} at the start: LAMMPS's {pair.pair_style} cannot evaluate them "
             "(the table's first point / Lepton's (dE/dr)/r); the numpy engine (--engine numpy) "
             "is exact for coincident particles")

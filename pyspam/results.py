@@ -16,7 +16,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from .errors import OutputExistsError
@@ -64,6 +63,8 @@ def write_results(path, attrs: dict, series: dict, *, force: bool = False,
         Further groups a scene writes beside ``series`` (e.g. ``lyapunov``): each a dict of
         datasets of any shape and the units of each.
     """
+    import h5py  # here, not at the top: the pipeline's process writes JSON only (issue 17)
+
     path = Path(path)
     if path.exists() and not force:
         raise OutputExistsError(f"out: {str(path)!r} exists; use --force to overwrite it")
@@ -115,6 +116,8 @@ def write_npz_atomic(path, **arrays) -> Path:
 
 def read_results(path) -> tuple[dict, dict]:
     """Return ``(attrs, series)`` of a results file as plain dicts of Python values and arrays."""
+    import h5py
+
     with h5py.File(path, "r") as f:
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
         series = {k: d[()] for k, d in f["series"].items()}

@@ -17,13 +17,12 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .analysis import SERIES, analyze_universe, entropies_defined, open_dump
 from .errors import LammpsError, OutputExistsError, ParameterError
 from .kernels import Lucy
-from .lammps_engine import DUMP_FILE, INPUT_FILE, LOG_FILE, run_free_expansion
-from .plots import plot_entropy
+from .lammps_engine import DUMP_FILE, DUMP_PART, INPUT_FILE, LOG_FILE, run_free_expansion
 from .results import write_json_atomic, write_npz_atomic, write_results
 from .scenes import FreeExpansion, check_int
+from .series import SERIES, entropies_defined
 from .stability import ENERGY_THRESHOLD
 from .pair_spec import EAM_CHECK_FILE, EAM_POINTS, EamSpec, LeptonSpec, TableSpec
 from .space import Box
@@ -38,15 +37,16 @@ RUN_OUTPUTS = (RESULTS_FILE, DUMP_FILE, DUMP_FILE + ".part", LOG_FILE, INPUT_FIL
 
 
 def versions() -> dict:
-    import h5py
-    import MDAnalysis
-    import scipy
+    """The versions of pyspam, the LAMMPS library and the Python packages a run uses (the
+    packages' from their metadata, equal to their ``__version__``: importing MDAnalysis, scipy
+    and h5py just for these cost 0.5 s before every run, issue 17)."""
+    from importlib.metadata import version
 
     from .lammps_engine import lammps_version
 
     return {"version_pyspam": __version__, "version_lammps": lammps_version(),
-            "version_mdanalysis": MDAnalysis.__version__, "version_numpy": np.__version__,
-            "version_scipy": scipy.__version__, "version_h5py": h5py.__version__,
+            "version_mdanalysis": version("MDAnalysis"), "version_numpy": np.__version__,
+            "version_scipy": version("scipy"), "version_h5py": version("h5py"),
             "version_python": platform.python_version()}
 
 
@@ -311,7 +311,8 @@ def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progr
                 scene.eos, scene.dt, scene.steps, scene.dump_every,
                 integrator=integrator, m=scene.m, dump=dump, skin=NEIGHBOUR_SKIN,
                 energy_threshold=ENERGY_THRESHOLD, start=start, on_frame=checkpoint, stop=stop,
-                progress=(lambda k, n: progress(k // scene.dump_every + 1, scene.frames))
+                progress=(lambda k, n: (dump.flush(),  # whole frames for a reader
+                                        progress(k // scene.dump_every + 1, scene.frames)))
                 if progress else None)
     finally:
         finalize_dump(run_dir, scene.n)
@@ -357,6 +358,8 @@ def _partial_results(run_dir: Path, scene: FreeExpansion, base_attrs: dict, reas
                      step: int | None) -> Path | None:
     """Analyse the frames dumped so far and write results.h5 marked incomplete (or nothing, if
     not even one frame was written)."""
+    from .analysis import analyze_universe, open_dump
+
     dump = run_dir / DUMP_FILE
     if not dump.exists() or dump.stat().st_size == 0:
         return None
@@ -374,7 +377,8 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
            pair: str | None = None, reversal: int = 0, force: bool = False, verbose: bool = False,
            command_line: str = "", resume: bool = False, nprocs: int = 1, threads: int = 1,
            balance: str | None = None, oversubscribe: bool = False,
-           eam_points: int = EAM_POINTS, max_table_error: float = MAX_TABLE_ERROR) -> ExpandReport:
+           eam_points: int = EAM_POINTS, max_table_error: float = MAX_TABLE_ERROR,
+           concurrent_analysis: bool | None = None) -> ExpandReport:
     """Run the free expansion, analyse its dump, write ``results.h5`` and ``entropy.png``.
 
     ``engine`` is ``"lammps"`` (the Lucy pair potential, velocity Verlet) or ``"numpy"`` (the SPAM
@@ -397,6 +401,11 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     run continues from the checkpoint, agreeing with an uninterrupted one to round-off amplified
     by chaos, not bit for bit (the ranks' summation order changes at a restart).
 
+    ``concurrent_analysis``: analyse each frame in a second process as soon as it is dumped
+    (:mod:`pyspam.analysis_worker`; the same series bit for bit, and the results file and figure
+    written there too) rather than after the MD; default (None) whenever the engine leaves a core
+    free (``np * threads < os.cpu_count()``).
+
     Examples
     --------
     >>> import pyspam
@@ -404,9 +413,6 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     >>> report.series["S_lag"][-1] - report.series["S_lag"][0]            # doctest: +SKIP
     1.006...
     """
-    from .errors import InstabilityError, Interrupted, PyspamError
-    from .interrupt import StopRequest
-
     pair = check_engine(engine, integrator, pair, scene)
     nprocs, threads, balance = check_parallel(engine, nprocs, threads, balance, oversubscribe)
     parallel = {"nprocs": nprocs, "threads": threads, "balance": balance,
@@ -422,6 +428,28 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         eam_measured = check_eam_table(scene, eam_points, max_table_error)
     if not resume:
         new_run_dir(out, force, f"expand-L{scene.side}", create=False)  # refuse early
+    if concurrent_analysis is None:  # a core the engine leaves free
+        concurrent_analysis = nprocs * threads < (os.cpu_count() or 1)
+    with contextlib.ExitStack() as stack:
+        analysis = None
+        if concurrent_analysis:  # started first: its imports overlap the set-up and the MD
+            from .analysis_worker import ConcurrentAnalysis
+
+            analysis = stack.enter_context(ConcurrentAnalysis())
+        return _expand(scene, out, engine, integrator, pair, reversal, force, verbose,
+                       command_line, resume, nprocs, threads, balance, parallel, eam_points,
+                       max_table_error, eam_measured if pair == "eam" and engine == "lammps"
+                       and not resume else None, t0, analysis)
+
+
+def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, command_line, resume,
+            nprocs, threads, balance, parallel, eam_points, max_table_error, eam_measured, t0,
+            analysis) -> ExpandReport:
+    """:func:`expand` once its arguments are checked (``analysis``: the concurrent analysis, or
+    None to analyse the dump after the MD)."""
+    from .errors import InstabilityError, Interrupted, PyspamError
+    from .interrupt import StopRequest
+
     state = scene.initial_state()
     run_dir = Path(out) if resume else new_run_dir(out, force, f"expand-L{scene.side}")
     options = {"engine": engine, "integrator": integrator, "pair": pair, "reversal": reversal}
@@ -436,9 +464,19 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         (run_dir / RESULTS_FILE).unlink(missing_ok=True)  # --force: no stale results remain
     base_attrs = {**scene.parameters(), **options, "np": nprocs, "threads": threads,
                   "balance": balance, "command_line": command_line, **versions()}
+    if analysis is not None:
+        analysis.start(run_dir / DUMP_PART, run_dir / DUMP_FILE, dt=scene.dt,
+                       kernel=scene.kernel, m=scene.m, eos=scene.eos, grid=scene.grid,
+                       tau=scene.tau)
     try:
-        with (progress_bar(verbose, scene.frames, f"{engine} MD (frames)", "frame") as progress,
+        with (progress_bar(verbose, scene.frames, f"{engine} MD (frames)", "frame") as bar,
               StopRequest() as stop):
+            progress = bar
+            if analysis is not None:  # each whole frame to the analysis, as it is dumped
+                def progress(done, total):
+                    analysis.frames_ready(done)
+                    if bar is not None:
+                        bar(done, total)
             if engine == "lammps":
                 md = run_lammps(scene, run_dir, state, pair, progress, resume=resume, stop=stop,
                                 nprocs=nprocs, threads=threads, balance=balance,
@@ -448,6 +486,8 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
                                stop=stop)
     except (Interrupted, LammpsError, InstabilityError) as exc:
         exc.run_dir = run_dir
+        if analysis is not None:  # the frames so far are analysed below, as after any run
+            analysis.kill()
         reason = f"{type(exc).__name__}: {exc}"
         try:
             kept = _partial_results(run_dir, scene, base_attrs, reason, getattr(exc, "step", None))
@@ -467,24 +507,39 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
                                                  int(reversal), run_dir / "reversal")
         extra["wall_reversal"] = time.perf_counter() - tic
         t1 = time.perf_counter()
-    try:
-        universe = open_dump(run_dir / DUMP_FILE, dt=scene.dt)
-        res = analyze_universe(universe, scene.kernel, scene.m, scene.eos, scene.grid, scene.tau,
-                               verbose)
-    except Exception as exc:  # the MD is done: say how to redo only the analysis
-        grid = "off" if scene.grid is None else f"{scene.grid:g}"
-        raise PyspamError(
-            f"the analysis failed ({type(exc).__name__}: {' '.join(str(exc).split())}); the dump "
-            f"and log are in {run_dir}; re-run the analysis alone with: pyspam analyze "
+    grid = "off" if scene.grid is None else f"{scene.grid:g}"
+    redo = (f"re-run the analysis alone with: pyspam analyze "
             f"{shlex.quote(str(run_dir / DUMP_FILE))} --h {scene.h:g} --dt {scene.dt:g} --tau "
-            f"{scene.tau:g} --grid {grid} --out {shlex.quote(str(run_dir / RESULTS_FILE))}"
-        ) from None
-    series = {k: res[k] for k in SERIES}
+            f"{scene.tau:g} --grid {grid} --out {shlex.quote(str(run_dir / RESULTS_FILE))}")
+    if analysis is not None:
+        from .analysis_worker import AnalysisFailed
+
+        try:
+            series = analysis.series(len(md.step))
+        except AnalysisFailed as exc:  # the MD is done and its dump whole: say how to redo
+            done = f" after {exc.frames_done} frames" if exc.frames_done >= 0 else ""
+            raise PyspamError(
+                f"the analysis running beside the MD failed{done} ({exc}); the MD is complete "
+                f"and its dump keeps all {len(md.step)} frames, with the log, in {run_dir}; "
+                f"{redo}") from None
+    else:
+        from .analysis import analyze_universe, open_dump
+
+        try:
+            universe = open_dump(run_dir / DUMP_FILE, dt=scene.dt)
+            res = analyze_universe(universe, scene.kernel, scene.m, scene.eos, scene.grid,
+                                   scene.tau, verbose)
+        except Exception as exc:  # the MD is done: say how to redo only the analysis
+            raise PyspamError(
+                f"the analysis failed ({type(exc).__name__}: {' '.join(str(exc).split())}); the "
+                f"dump and log are in {run_dir}; {redo}") from None
+        series = {k: res[k] for k in SERIES}
     units = None
     if scene.shape != "block":  # the slab's and the ball's own: against their exact solution
+        from .analysis import open_dump
         from .exact import analyze_exact
 
-        exact_series, units = analyze_exact(universe, scene)
+        exact_series, units = analyze_exact(open_dump(run_dir / DUMP_FILE, dt=scene.dt), scene)
         series.update(exact_series)
     t2 = time.perf_counter()
     series["E_total_md"] = md.E_total
@@ -510,10 +565,21 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         if "rho_centre_error" in series:  # the double rarefaction's own region
             attrs["exact_rho_centre_error_max"] = float(np.nanmax(series["rho_centre_error"]))
     attrs["wall_total"] = time.perf_counter() - t0
-    path = write_results(run_dir / RESULTS_FILE, attrs, series, force=True, units=units)
-    plot_entropy(series, run_dir / PLOT_FILE,
-                 f"free expansion, N = {scene.n}, h = {scene.h:g}, {md.info['method']}", n=scene.n,
-                 dim=scene.dim)
+    title = f"free expansion, N = {scene.n}, h = {scene.h:g}, {md.info['method']}"
+    if analysis is not None:  # where h5py and matplotlib are imported already
+        from .analysis_worker import AnalysisFailed
+
+        try:
+            path = analysis.write(run_dir / RESULTS_FILE, attrs, series, units,
+                                  run_dir / PLOT_FILE, title, scene.n, scene.dim)
+        except AnalysisFailed as exc:
+            raise PyspamError(f"{exc}; the MD is complete and its dump keeps all "
+                              f"{len(md.step)} frames in {run_dir}; {redo}") from None
+    else:
+        from .plots import plot_entropy
+
+        path = write_results(run_dir / RESULTS_FILE, attrs, series, force=True, units=units)
+        plot_entropy(series, run_dir / PLOT_FILE, title, n=scene.n, dim=scene.dim)
     return ExpandReport(run_dir, path, attrs, series)
 
 
@@ -561,6 +627,7 @@ def analyze(dump, out, *, h: float = 6.0, dt: float = 0.05, grid: float | None =
     >>> report.attrs["N"]                                                    # doctest: +SKIP
     256
     """
+    from .analysis import analyze_universe, open_dump
     from .eos import make_eos
 
     out = Path(out)

@@ -1,0 +1,274 @@
+"""Pipeline layer: the analysis of a run's dump, frame by frame, in a second process while the MD
+computes the next frames.
+
+A serial run keeps one core busy with LAMMPS; the analysis, its imports (MDAnalysis, numba's
+kernels, h5py, matplotlib) and the results file and figure used to follow the MD on the same
+core. :class:`ConcurrentAnalysis` starts ``python -m pyspam.analysis_worker`` before the MD; the
+worker pays those imports at once, then reads each frame from the dump as soon as the engine says
+it is complete (``frames_ready``), with MDAnalysis's own LAMMPS dump reader
+(:class:`pyspam.dump.FastDumpReader`, kept open on the growing file), and computes it with
+:func:`pyspam.analysis.timestep_row`, the very function :class:`~pyspam.analysis.SPAMAnalysis`
+computes a frame with: the series are bit for bit those of ``pyspam analyze`` of the same dump.
+At the end it hands the series back, then writes ``results.h5`` and the figure with the
+attributes the pipeline adds.
+
+The two processes talk through the worker's stdin and stdout (pickled tuples); the worker's
+stderr goes to a temporary file whose last line a failure quotes. The worker runs in its own
+session and ignores SIGINT: a signal stops the MD, and the pipeline ends the worker. If the
+pipeline dies, the worker reads end-of-file and exits. It runs at a lower priority
+(:data:`NICE`), so that it takes a core only when LAMMPS leaves one idle.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from .errors import PyspamError
+
+
+class AnalysisFailed(PyspamError):
+    """The concurrent analysis failed; ``frames_done`` frames had been analysed."""
+
+    def __init__(self, message: str, frames_done: int):
+        super().__init__(message)
+        self.frames_done = frames_done
+
+
+def _worker_env() -> dict:
+    import pyspam
+
+    env = dict(os.environ)
+    root = str(Path(pyspam.__file__).resolve().parent.parent)  # this very pyspam, importable
+    env["PYTHONPATH"] = os.pathsep.join([root] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH")
+                                                  else []))
+    return env
+
+
+class ConcurrentAnalysis:
+    """The pipeline's side of the analysis process (see the module docstring).
+
+    Started as early as possible, so that its imports overlap the pipeline's set-up; then
+    :meth:`start` names the dump: ``dump`` the file being written (``trajectory.lammpstrj.part``;
+    once renamed to ``final``, its final name, the worker reads that), ``dt``, ``kernel``, ``m``,
+    ``eos``, ``grid``, ``tau`` as for :class:`pyspam.analysis.SPAMAnalysis` (``dt`` the MD time
+    step).
+    """
+
+    def __init__(self):
+        self._err = tempfile.TemporaryFile()
+        self.ready = 0
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "pyspam.analysis_worker"], stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE, stderr=self._err, env=_worker_env(), start_new_session=True)
+
+    def start(self, dump, final, *, dt: float, kernel, m: float, eos, grid, tau) -> None:
+        """What to analyse (the worker has been importing meanwhile)."""
+        self._send(("start", {"dump": str(Path(dump).resolve()),
+                              "final": str(Path(final).resolve()), "dt": dt, "kernel": kernel,
+                              "m": m, "eos": eos, "grid": grid, "tau": tau}))
+
+    # --- messages ----------------------------------------------------------------------------
+    def _send(self, msg) -> None:
+        try:
+            pickle.dump(msg, self._proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+            self._proc.stdin.flush()
+        except (BrokenPipeError, OSError):
+            pass  # the worker is gone: the next reply says why
+
+    def _reply(self):
+        try:
+            msg = pickle.load(self._proc.stdout)
+        except (EOFError, pickle.UnpicklingError, OSError):
+            rc = self._proc.wait()
+            self._err.seek(0)
+            lines = self._err.read().decode(errors="replace").strip().splitlines()
+            last = f": {lines[-1].strip()}" if lines else ""
+            raise AnalysisFailed(f"the analysis process ended (exit status {rc}){last}",
+                                 -1) from None
+        if msg[0] == "error":
+            raise AnalysisFailed(msg[1], msg[2])
+        return msg[1]
+
+    # --- the pipeline's calls ------------------------------------------------------------------
+    def frames_ready(self, frames: int) -> None:
+        """The dump holds its first ``frames`` frames whole (and flushed)."""
+        if frames > self.ready:
+            self.ready = int(frames)
+            self._send(("ready", self.ready))
+
+    def series(self, frames: int) -> dict:
+        """The series of the dump's first ``frames`` frames (:data:`pyspam.series.SERIES`)."""
+        self.frames_ready(frames)
+        self._send(("finish", int(frames)))
+        return self._reply()
+
+    def write(self, path, attrs: dict, series: dict, units, plot_path, title: str, n: int,
+              dim: int) -> Path:
+        """Write ``results.h5`` (:func:`pyspam.results.write_results`) and the figure
+        (:func:`pyspam.plots.plot_entropy`) in the worker, whose imports are paid already."""
+        self._send(("write", {"path": str(path), "attrs": attrs, "series": series,
+                              "units": units, "plot_path": str(plot_path), "title": title,
+                              "n": n, "dim": dim}))
+        return Path(self._reply())
+
+    def close(self) -> None:
+        """End the worker (at once if it is still working)."""
+        if self._proc.poll() is None:
+            self._send(("exit", None))
+            try:
+                self._proc.stdin.close()
+            except OSError:
+                pass
+            try:
+                self._proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self._proc.wait()
+        for f in (self._proc.stdout, self._err):
+            f.close()
+
+    def kill(self) -> None:
+        """End the worker now (the MD failed or was interrupted)."""
+        if self._proc.poll() is None:
+            self._proc.kill()
+            self._proc.wait()
+        self.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.kill() if exc[0] is not None else self.close()
+        return False
+
+
+# ------------------------------------------------------------------------------------------------
+# the worker
+
+class _Follower:
+    """Reads and analyses the dump's frames as they become complete."""
+
+    def __init__(self, p: dict):
+        import numpy as np
+
+        from .analysis import default_eos, timestep_row
+
+        self.p = p
+        self.eos = default_eos(p["m"], p["eos"])
+        self.row = timestep_row
+        self.rows: list[dict] = []
+        self.reader = None
+        self.error = None
+        self.np = np
+
+    def _open(self, ready: int):
+        from .dump_reader import FastDumpReader
+
+        class Following(FastDumpReader):  # n_frames: the frames known complete, not a scan
+            _ready = ready
+
+            @property
+            def n_frames(self):
+                return self._ready
+
+        for name in (self.p["dump"], self.p["final"]):
+            try:  # the open file stays valid when the pipeline renames it to its final name
+                return Following(name, dt=self.p["dt"])
+            except FileNotFoundError:
+                continue
+        raise FileNotFoundError(f"no dump at {self.p['dump']} or {self.p['final']}")
+
+    def advance(self, ready: int) -> None:
+        if self.error is not None:
+            return
+        try:
+            while len(self.rows) < ready:
+                if self.reader is None:
+                    self.reader = self._open(ready)  # reads frame 0 itself
+                    ts = self.reader.ts
+                else:
+                    self.reader._ready = ready
+                    ts = self.reader._read_next_timestep()
+                self.rows.append(self.row(ts, ts.positions, ts.velocities, self.p["kernel"],
+                                          self.p["m"], self.eos, self.p["grid"]))
+        except Exception as exc:  # reported at the end, with the frames done
+            self.error = (f"frame {len(self.rows)}: {type(exc).__name__}: "
+                          f"{' '.join(str(exc).split())}")
+
+    def series(self) -> dict:
+        from .series import PER_FRAME, SERIES, conclude_series
+
+        np = self.np
+        r = {k: np.full(len(self.rows), np.nan) for k in PER_FRAME}
+        for i, row in enumerate(self.rows):
+            for k, val in row.items():
+                r[k][i] = val
+        conclude_series(r, self.p["tau"])
+        return {k: r[k] for k in SERIES}
+
+
+#: the worker's nice value: on a machine whose cores are all taken, LAMMPS (the pipeline's
+#: process) keeps its core and the analysis waits for idle time, so a run is never slower than
+#: with the analysis after the MD by more than the analysis itself
+NICE = 10
+
+
+def main() -> int:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the pipeline decides when this ends
+    try:
+        os.nice(NICE)
+    except OSError:
+        pass
+    inp, out = sys.stdin.buffer, sys.stdout.buffer
+    sys.stdout = sys.stderr  # nothing but replies on the pipe
+
+    def reply(msg):
+        pickle.dump(msg, out, protocol=pickle.HIGHEST_PROTOCOL)
+        out.flush()
+
+    # the imports, paid while the pipeline sets up and LAMMPS runs
+    from . import analysis  # noqa: F401  (MDAnalysis, the compiled sums)
+    from .plots import plot_entropy
+    from .results import write_results
+
+    try:
+        kind, params = pickle.load(inp)
+    except EOFError:
+        return 0
+    follower = _Follower(params)
+
+    while True:
+        try:
+            kind, arg = pickle.load(inp)
+        except EOFError:
+            return 0
+        if kind == "ready":
+            follower.advance(arg)
+        elif kind == "finish":
+            follower.advance(arg)
+            if follower.error is not None:
+                reply(("error", follower.error, len(follower.rows)))
+            else:
+                reply(("series", follower.series()))
+        elif kind == "write":
+            try:
+                path = write_results(arg["path"], arg["attrs"], arg["series"], force=True,
+                                     units=arg["units"])
+                plot_entropy(arg["series"], arg["plot_path"], arg["title"], n=arg["n"],
+                             dim=arg["dim"])
+                reply(("written", str(path)))
+            except Exception as exc:
+                reply(("error", f"writing the results: {type(exc).__name__}: "
+                                f"{' '.join(str(exc).split())}", len(follower.rows)))
+        else:
+            return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,121 @@
+"""The analysis beside the MD (issue 17, pyspam.analysis_worker): the same results bit for bit
+as the analysis after the MD and as ``pyspam analyze`` of the dump, and its failures reported
+in one line with the frames kept and the command that redoes the analysis."""
+
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers import assert_identical_runs, run_cli
+from pyspam.analysis_worker import AnalysisFailed, ConcurrentAnalysis
+from pyspam.results import read_results
+from pyspam.runs import expand
+from pyspam.scenes import FreeExpansion
+
+
+def _same(a: dict, b: dict) -> None:
+    assert set(a) == set(b)
+    for k in a:
+        assert np.array_equal(np.asarray(a[k]), np.asarray(b[k]), equal_nan=True), k
+        assert np.asarray(a[k]).dtype == np.asarray(b[k]).dtype, k
+
+
+@pytest.mark.parametrize("engine", ["lammps", "numpy"])
+def test_beside_equals_after_and_analyze(tmp_path, engine):
+    scene = FreeExpansion(side=16, t_end=0.5, frames=9)
+    beside = expand(scene, tmp_path / "beside", engine=engine, concurrent_analysis=True)
+    after = expand(scene, tmp_path / "after", engine=engine, concurrent_analysis=False)
+    _same(beside.series, after.series)
+    assert_identical_runs(tmp_path / "beside", tmp_path / "after")  # the files as well
+    attrs, series = read_results(tmp_path / "beside" / "results.h5")
+    _same(series, read_results(tmp_path / "after" / "results.h5")[1])
+    assert attrs["complete"] == 1 and (tmp_path / "beside" / "entropy.png").stat().st_size
+    p = run_cli("analyze", tmp_path / "beside" / "trajectory.lammpstrj", "--h", 6, "--dt", 0.05,
+                "--tau", scene.tau, "--out", tmp_path / "again.h5", "--quiet")
+    assert p.returncode == 0, p.stderr
+    _, again = read_results(tmp_path / "again.h5")
+    _same({k: series[k] for k in again}, again)
+
+
+def test_a_bad_frame_is_reported_with_the_frames_done(tmp_path):
+    scene = FreeExpansion(side=12, t_end=0.25, frames=5)
+    run = expand(scene, tmp_path / "run", concurrent_analysis=False)
+    lines = (tmp_path / "run" / "trajectory.lammpstrj").read_text().splitlines(keepends=True)
+    per_frame = scene.n + 9
+    row = 2 * per_frame + 9 + 3  # an atom of frame 2
+    words = lines[row].split()
+    lines[row] = " ".join(words[:4] + ["nan"] + words[5:]) + "\n"
+    bad = tmp_path / "bad.lammpstrj"
+    bad.write_text("".join(lines))
+    with ConcurrentAnalysis() as analysis:
+        analysis.start(bad, bad, dt=scene.dt, kernel=scene.kernel, m=scene.m, eos=scene.eos,
+                       grid=scene.grid, tau=scene.tau)
+        for k in range(1, scene.frames + 1):
+            analysis.frames_ready(k)
+        with pytest.raises(AnalysisFailed, match="frame 2.*non-finite") as info:
+            analysis.series(scene.frames)
+    assert info.value.frames_done == 2
+    # and the whole dump, analysed the same way, gives the run's series
+    with ConcurrentAnalysis() as analysis:
+        dump = tmp_path / "run" / "trajectory.lammpstrj"
+        analysis.start(dump, dump, dt=scene.dt, kernel=scene.kernel, m=scene.m, eos=scene.eos,
+                       grid=scene.grid, tau=scene.tau)
+        got = analysis.series(scene.frames)
+        _same(got, {k: run.series[k] for k in got})
+
+
+def _children(pid: int) -> list[int]:
+    found = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+                cmd = (d / "cmdline").read_bytes()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid and b"analysis_worker" in cmd:
+                found.append(int(d.name))
+    return found
+
+
+def test_killed_analysis_is_one_line_and_its_command_redoes_it(tmp_path):
+    out = tmp_path / "run"
+    args = ["--side", 40, "--t-end", 2.0, "--frames", 41, "--quiet"]
+    proc = subprocess.Popen([sys.executable, "-m", "pyspam.cli", "expand", *map(str, args),
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    t0 = time.time()
+    workers = []
+    while not workers and time.time() - t0 < 60:
+        assert proc.poll() is None, proc.communicate()
+        workers = _children(proc.pid)
+        time.sleep(0.02)
+    assert workers, "no analysis process beside the MD"
+    while not (out / "checkpoint.json").exists() and time.time() - t0 < 120:
+        time.sleep(0.02)
+    os.kill(workers[0], signal.SIGKILL)  # a real fault: the analysis process dies mid-run
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 2, (stdout, stderr)  # as any failed analysis after the MD
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1, stderr
+    line = lines[0]
+    assert "analysis" in line and "keeps all 41 frames" in line and "exit status -9" in line
+    assert not (out / "results.h5").exists()
+    redo = line.split("re-run the analysis alone with: ", 1)[1]
+    argv = shlex.split(redo)
+    assert argv[:2] == ["pyspam", "analyze"]
+    p = run_cli(*argv[1:], "--quiet")
+    assert p.returncode == 0, p.stderr
+    whole = tmp_path / "whole"
+    p = run_cli("expand", *args, "--out", whole)
+    assert p.returncode == 0, p.stderr
+    _, redone = read_results(out / "results.h5")
+    _, series = read_results(whole / "results.h5")
+    _same(redone, {k: series[k] for k in redone})
