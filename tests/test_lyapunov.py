@@ -185,24 +185,29 @@ def test_a_partial_spectrum_is_the_beginning_of_the_full_one():
     np.testing.assert_allclose(ks["local"], full["local"][:, :128], atol=1e-9)
 
 
-def test_rk4_variational_equations_agree_with_verlet_at_second_order():
-    """The same 8 vectors over t = 2 (one QR at the end) by Verlet at dt and dt/2 against the RK4
-    variational equations at dt/8 (the reference): Verlet's error falls about fourfold per halving
-    (second order), and at dt = 0.025 it is below 1e-3 of the exponents' size."""
-    x, v = _state()
-
+def _verlet_and_rk4_errors(x, v, box):
+    """Errors of the exponents of 8 vectors over t = 2 (one QR at the end) by Verlet at dt = 0.05
+    and 0.025 and by RK4 at 0.05, against the RK4 variational equations at dt = 0.05/8; and the
+    reference's size."""
     def expo(integ, dt):
         steps = int(round(2.0 / dt))
-        return spectrum(x, v, BOX, K, dt=dt, steps=steps, qr_every=steps, n_vectors=8,
+        return spectrum(x, v, box, K, dt=dt, steps=steps, qr_every=steps, n_vectors=8,
                         integrator=integ)["exponents"]
 
     ref = expo("rk4", 0.05 / 8)
-    e1 = np.max(np.abs(expo("verlet", 0.05) - ref))
-    e2 = np.max(np.abs(expo("verlet", 0.025) - ref))
-    rk = np.max(np.abs(expo("rk4", 0.05) - ref))
+    return (*(np.max(np.abs(expo(i, dt) - ref)) for i, dt in
+              (("verlet", 0.05), ("verlet", 0.025), ("rk4", 0.05))), np.max(np.abs(ref)))
+
+
+def test_rk4_variational_equations_agree_with_verlet_at_second_order():
+    """Verlet's error falls about fourfold per halving of dt (second order; measured 2.8e-5 and
+    8.1e-6, ratio 3.4), at dt = 0.025 it is below 1e-3 of the exponents' size, and RK4 at dt beats
+    Verlet at dt/2."""
+    x, v = _state()
+    e1, e2, rk, size = _verlet_and_rk4_errors(x, v, BOX)
     assert 3.0 < e1 / e2 < 5.0, (e1, e2)
-    assert e2 < 1e-3 * np.max(np.abs(ref))
-    assert rk < e2  # RK4 at dt beats Verlet at dt/2
+    assert e2 < 1e-3 * size
+    assert rk < e2
 
 
 def test_the_leading_vectors_forget_their_initial_basis():
@@ -219,31 +224,34 @@ def test_the_leading_vectors_forget_their_initial_basis():
     assert early > 5 * abs(sa - sb)
 
 
-def test_largest_exponent_against_two_nearby_trajectories():
-    """Benettin's original estimate: a second trajectory d0 = 1e-8 away along the first tangent
-    vector, pulled back to distance d0 every 10 steps; the mean log growth per unit time is the
-    largest exponent of the tangent map along the same vector (nonlinear terms O(d0))."""
-    x, v = _state()
-    dt, every, blocks = 0.05, 10, 60
-    tan = spectrum(x, v, BOX, K, dt=dt, steps=every * blocks, qr_every=every, n_vectors=1)
+def _two_trajectories(x, v, box, dt=0.05, every=10, blocks=60, d0=1e-8):
+    """Benettin's original estimate of the largest exponent: a second trajectory d0 away along
+    the first tangent vector of random_basis(seed 0), pulled back to distance d0 every ``every``
+    steps; the mean log growth per unit time. Returns it and the tangent map's along the same
+    vector over the same time."""
+    tan = spectrum(x, v, box, K, dt=dt, steps=every * blocks, qr_every=every, n_vectors=1)
     dx, dv = random_basis(len(x), 2, 1, 0)
-    d0 = 1e-8
-    xa, va = x.copy(), v.copy()
-    xb, vb = x + d0 * dx[:, :, 0], v + d0 * dv[:, :, 0]
+    xa, va, xb, vb = x.copy(), v.copy(), x + d0 * dx[:, :, 0], v + d0 * dv[:, :, 0]
     logs = []
     for _ in range(blocks):
-        X, V = ne.sample_trajectory(xa, va, BOX, K, dt=dt, every=every, samples=2)
-        Xb, Vb = ne.sample_trajectory(xb, vb, BOX, K, dt=dt, every=every, samples=2)
+        X, V = ne.sample_trajectory(xa, va, box, K, dt=dt, every=every, samples=2)
+        Xb, Vb = ne.sample_trajectory(xb, vb, box, K, dt=dt, every=every, samples=2)
         xa, va = X[-1], V[-1]
         sep = np.concatenate([(Xb[-1] - xa).ravel(), (Vb[-1] - va).ravel()])
-        d = np.linalg.norm(sep)
-        logs.append(np.log(d / d0))
-        xb, vb = xa + (d0 / d) * sep[: xa.size].reshape(xa.shape), \
-            va + (d0 / d) * sep[xa.size:].reshape(va.shape)
-    lam_two = np.sum(logs) / (blocks * every * dt)
-    assert tan["exponents"][0] > 0.1
-    # measured 1.3e-8 relative: the nonlinear terms are O(d0) = 1e-8
-    assert abs(lam_two - tan["exponents"][0]) < 1e-6 * tan["exponents"][0]
+        dist = np.linalg.norm(sep)
+        logs.append(np.log(dist / d0))
+        xb = xa + (d0 / dist) * sep[: xa.size].reshape(xa.shape)
+        vb = va + (d0 / dist) * sep[xa.size:].reshape(va.shape)
+    return np.sum(logs) / (blocks * every * dt), tan["exponents"][0]
+
+
+def test_largest_exponent_against_two_nearby_trajectories():
+    """Two trajectories 1e-8 apart give the tangent map's largest exponent (measured: 0.314571
+    both, 1.3e-8 apart relative; the nonlinear terms are O(d0) = 1e-8)."""
+    x, v = _state()
+    lam_two, lam_tan = _two_trajectories(x, v, BOX)
+    assert lam_tan > 0.1
+    assert abs(lam_two - lam_tan) < 1e-6 * lam_tan
 
 
 def test_a_cold_stable_lattice_is_nearly_integrable():
@@ -316,35 +324,13 @@ def test_n256_qr_interval_basis_and_two_trajectories():
     d = spectrum(x, v, box, K, dt=0.05, steps=1200, qr_every=10, n_vectors=8, seed=7)
     sc, sd = c["exponents"].sum(), d["exponents"].sum()
     assert abs(sc - sd) < 0.01 * sc
-    # Benettin's two trajectories along the first vector
-    dt, every, blocks, d0 = 0.05, 10, 40, 1e-8
-    tan = spectrum(x, v, box, K, dt=dt, steps=every * blocks, qr_every=every, n_vectors=1)
-    dx, dv = random_basis(len(x), 2, 1, 0)
-    xa, va, xb, vb = x.copy(), v.copy(), x + d0 * dx[:, :, 0], v + d0 * dv[:, :, 0]
-    logs = []
-    for _ in range(blocks):
-        X, V = ne.sample_trajectory(xa, va, box, K, dt=dt, every=every, samples=2)
-        Xb, Vb = ne.sample_trajectory(xb, vb, box, K, dt=dt, every=every, samples=2)
-        xa, va = X[-1], V[-1]
-        sep = np.concatenate([(Xb[-1] - xa).ravel(), (Vb[-1] - va).ravel()])
-        dist = np.linalg.norm(sep)
-        logs.append(np.log(dist / d0))
-        xb = xa + (d0 / dist) * sep[: xa.size].reshape(xa.shape)
-        vb = va + (d0 / dist) * sep[xa.size:].reshape(va.shape)
-    lam_two = np.sum(logs) / (blocks * every * dt)
-    assert abs(lam_two - tan["exponents"][0]) < 1e-4 * tan["exponents"][0]
+    lam_two, lam_tan = _two_trajectories(x, v, box, blocks=40)
+    assert abs(lam_two - lam_tan) < 1e-6 * lam_tan
 
 
 @pytest.mark.slow
 def test_n256_rk4_and_verlet_at_second_order():
     x, v, box = _state_n(16)
-
-    def expo(integ, dt):
-        steps = int(round(2.0 / dt))
-        return spectrum(x, v, box, K, dt=dt, steps=steps, qr_every=steps, n_vectors=8,
-                        integrator=integ)["exponents"]
-
-    ref = expo("rk4", 0.05 / 8)
-    e1 = np.max(np.abs(expo("verlet", 0.05) - ref))
-    e2 = np.max(np.abs(expo("verlet", 0.025) - ref))
+    e1, e2, rk, size = _verlet_and_rk4_errors(x, v, box)
     assert 3.0 < e1 / e2 < 5.0, (e1, e2)
+    assert rk < e2 < 1e-3 * size
