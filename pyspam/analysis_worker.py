@@ -271,4 +271,8 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    sys.stderr.flush()
+    # no interpreter teardown (MDAnalysis, matplotlib, numba: 0.3-0.5 s): the pipeline waits for
+    # this process to end, and everything it wrote is closed and renamed into place already
+    os._exit(code)

@@ -42,6 +42,7 @@ _WORD = re.compile(r"[A-Za-z][A-Za-z0-9_.\-]*\Z")
 
 _lammps_class = None
 _world = (0, 1)
+_version = None
 
 #: how LAMMPS divides the box among MPI ranks: its default brick grid ("none"), recursive coordinate
 #: bisection once at the start ("static"), or at the start and every BALANCE_EVERY steps ("dynamic")
@@ -93,6 +94,8 @@ def load_lammps():
         probe = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
         _world = (int(probe.extract_setting("world_rank")),
                   int(probe.extract_setting("world_size")))
+        global _version
+        _version = str(probe.version())  # asked here: another instance costs time (issue 17)
         probe.close()
     except OSError as exc:
         hint = "" if libmpi else " (the mpich wheel is not installed: pip install 'lammps[mpi]')"
@@ -128,7 +131,11 @@ def balance_commands(balance: str) -> list[str]:
 
 @functools.lru_cache(maxsize=1)
 def lammps_version() -> str:
-    """LAMMPS version as ``YYYYMMDD`` (of the loaded library; asked once per process)."""
+    """LAMMPS version as ``YYYYMMDD`` (of the loaded library; asked once per process, of the
+    instance :func:`load_lammps` starts to prove the library loads)."""
+    load_lammps()
+    if _version is not None:
+        return _version
     lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
     try:
         return str(lmp.version())
