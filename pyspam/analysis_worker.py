@@ -15,7 +15,8 @@ attributes the pipeline adds.
 The two processes talk through the worker's stdin and stdout (pickled tuples); the worker's
 stderr goes to a temporary file whose last line a failure quotes. The worker runs in its own
 session and ignores SIGINT: a signal stops the MD, and the pipeline ends the worker. If the
-pipeline dies, the worker reads end-of-file and exits. It runs at a lower priority
+pipeline dies, the worker reads end-of-file and exits. Once it has handed over the
+initial state (:meth:`ConcurrentAnalysis.request_state`) it runs at a lower priority
 (:data:`NICE`), so that it takes a core only when LAMMPS leaves one idle.
 """
 
@@ -66,6 +67,20 @@ class ConcurrentAnalysis:
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "pyspam.analysis_worker"], stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, stderr=self._err, env=_worker_env(), start_new_session=True)
+
+    def request_state(self, scene) -> None:
+        """Ask for ``scene.initial_state()``, computed here while the pipeline loads LAMMPS (the
+        block's needs numba's density sums: importing numba and loading its compiled kernels
+        is most of a second, which the pipeline's own process then never pays)."""
+        self._send(("state", scene))
+
+    def state(self):
+        """The state :meth:`request_state` asked for, or None if the worker could not give it
+        (the pipeline then computes it itself, and meets any error there)."""
+        try:
+            return self._reply()
+        except AnalysisFailed:
+            return None
 
     def start(self, dump, final, *, dt: float, kernel, m: float, eos, grid, tau) -> None:
         """What to analyse (the worker has been importing meanwhile)."""
@@ -221,10 +236,6 @@ NICE = 10
 
 def main() -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the pipeline decides when this ends
-    try:
-        os.nice(NICE)
-    except OSError:
-        pass
     inp, out = sys.stdin.buffer, sys.stdout.buffer
     sys.stdout = sys.stderr  # nothing but replies on the pipe
 
@@ -232,15 +243,25 @@ def main() -> int:
         pickle.dump(msg, out, protocol=pickle.HIGHEST_PROTOCOL)
         out.flush()
 
-    # the imports, paid while the pipeline sets up and LAMMPS runs
+    try:
+        kind, params = pickle.load(inp)
+        if kind == "state":  # first of all: the pipeline waits for it
+            try:
+                reply(("state", params.initial_state()))
+            except Exception as exc:  # the pipeline computes it again and reports the error
+                reply(("error", f"{type(exc).__name__}: {exc}", 0))
+            kind, params = pickle.load(inp)
+    except EOFError:
+        return 0
+    try:  # from here on nothing waits for this process: let LAMMPS have the cores it wants
+        os.nice(NICE)
+    except OSError:
+        pass
+    # the imports, paid while LAMMPS runs
     from . import analysis  # noqa: F401  (MDAnalysis, the compiled sums)
     from .plots import plot_entropy
     from .results import write_results
 
-    try:
-        kind, params = pickle.load(inp)
-    except EOFError:
-        return 0
     follower = _Follower(params)
 
     while True:

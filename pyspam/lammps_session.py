@@ -342,15 +342,17 @@ def check_close_pairs(x, box_lo, box_hi, pair, tilt: float = 0.0) -> None:
     """Refuse, before LAMMPS starts, a state LAMMPS cannot evaluate: a pair closer than the table's
     first point (LAMMPS would abort), or exactly coincident particles for Lepton (NaN force)."""
     from .errors import PyspamError
-    from .fields import hex_as_rectangle, wrap
-    from .neighbours import neighbour_pairs  # numpy's cell list: scipy's import cost 0.2 s here
+    # numpy's cell list (it wraps the positions itself): scipy's cKDTree and pyspam.fields
+    # (numba) cost 0.2 s and 0.15 s of imports before LAMMPS could start (issue 17)
+    from .neighbours import neighbour_pairs
 
     r_min = getattr(pair, "r_inner", 0.0)
     box = np.asarray(box_hi, float) - np.asarray(box_lo, float)
     xw = np.asarray(x, float) - box_lo
     if tilt:
+        from .fields import hex_as_rectangle
+
         xw, box = hex_as_rectangle(xw, box, tilt)  # pairs appear twice there: only counts change
-    xw = wrap(xw, box)
     close_i, close_j = neighbour_pairs(xw, box, max(r_min, 1e-12))
     if len(close_i):
         i, j = close_i[0], close_j[0]

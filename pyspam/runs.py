@@ -450,7 +450,14 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
     from .errors import InstabilityError, Interrupted, PyspamError
     from .interrupt import StopRequest
 
-    state = scene.initial_state()
+    if analysis is not None:  # the state from the analysis process, while LAMMPS loads here
+        analysis.request_state(scene)
+        versions()  # meanwhile: loads the LAMMPS library (once per process) and asks its version
+        state = analysis.state()
+        if state is None:
+            state = scene.initial_state()
+    else:
+        state = scene.initial_state()
     run_dir = Path(out) if resume else new_run_dir(out, force, f"expand-L{scene.side}")
     options = {"engine": engine, "integrator": integrator, "pair": pair, "reversal": reversal}
     if pair == "eam" and engine == "lammps":

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .fields import particle_fields
 from .errors import ParameterError
 from .eos import EquationOfState, IsomorphicIdealGas, make_eos
 from .kernels import Lucy, check_finite, check_nonnegative, check_positive
@@ -410,6 +409,8 @@ class FreeExpansion(ReducedScene):
 
     def initial_internal_energy(self) -> float:
         """The SPAM internal energy of the initial lattice, self terms included."""
+        from .fields import particle_fields  # numba's: imported where needed (issue 17)
+
         x = self.lattice()
         rho = particle_fields(x - self.box_lo, np.zeros_like(x), self.box_extent, self.kernel,
                               self.m, self.tilt)["rho"]
@@ -435,6 +436,8 @@ class FreeExpansion(ReducedScene):
         if self.shape != "block":
             return InitialState(x=x, v=self._exact_velocities(x), box_lo=self.box_lo,
                                 box_hi=self.box_hi)
+        from .fields import particle_fields  # numba's: imported where needed (issue 17)
+
         rho = particle_fields(x - self.box_lo, np.zeros_like(x), self.box_extent, self.kernel,
                               self.m, self.tilt)["rho"]
         e_internal = self.eos.internal_energy(rho, self.m)
