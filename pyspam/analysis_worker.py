@@ -234,6 +234,21 @@ class _Follower:
 NICE = 10
 
 
+def _warm_up_figure(plot_entropy) -> None:
+    """Draw a throw-away figure of the same kind while the MD runs: matplotlib's first figure
+    (fonts, mathtext, the Agg renderer) costs twice a later one, 0.36 s against 0.18 s here, and
+    the real one is drawn after the MD, when the run waits for it."""
+    import numpy as np
+
+    t = np.linspace(0.0, 2.0, 3)
+    dummy = {k: t for k in ("t_over_tau", "S_lab", "S_lag", "S_grid")}
+    with tempfile.TemporaryDirectory(prefix="pyspam-figure-") as tmp:
+        try:
+            plot_entropy(dummy, Path(tmp) / "warm-up.png", "warm-up", n=1, dim=2)
+        except Exception:  # only a warm-up: the real figure reports its own errors
+            pass
+
+
 def main() -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the pipeline decides when this ends
     inp, out = sys.stdin.buffer, sys.stdout.buffer
@@ -263,6 +278,7 @@ def main() -> int:
     from .results import write_results
 
     follower = _Follower(params)
+    _warm_up_figure(plot_entropy)
 
     while True:
         try:

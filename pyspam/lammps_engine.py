@@ -172,7 +172,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
                        energy_threshold: float | None = None, rho_max: float = 1.0,
                        v_max: float | None = None, resume: bool = False,
                        stop=None, tilt: float = 0.0, threads: int = 1,
-                       balance: str = "none") -> LammpsRecord:
+                       balance: str = "none", pair_prepared: bool = False) -> LammpsRecord:
     """Run the Lucy MD with velocity Verlet and dump ``frames`` frames, ``dump_every`` steps apart.
 
     Each frame interval is one LAMMPS ``run`` (with its set-up), followed by a checkpoint (a
@@ -223,6 +223,9 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
         OpenMP threads per rank (LAMMPS's ``/omp`` styles); 1 runs the plain styles.
     balance : str
         Load balancing under MPI, one of :data:`BALANCE` (``balance.in``, ``balance_dynamic.in``).
+    pair_prepared : bool
+        The pair's files are in ``run_dir`` already (``pair.prepare``; the pipeline writes them
+        while it waits for the initial state).
 
     Serially (one rank, one thread) the commands are exactly those of a run without these options.
     """
@@ -256,7 +259,8 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
         first, ckpt = 0, None
         rec = {k: [] for k in ("step", "pe", "ke", "press")}
         wall_md = 0.0
-        lines = setup_commands(run_dir, x, v, box_lo, box_hi, pair, tilt) if rank0 else []
+        lines = (setup_commands(run_dir, x, v, box_lo, box_hi, pair, tilt,
+                                prepared=pair_prepared) if rank0 else [])
     at = 1 if resume else 0  # OpenMP first (after the resume note): suffix before the styles
     lines[at:at] = omp_commands(threads)
     lines += fill_template("free_expansion", {"skin": skin, "dt": dt, "dump_every": dump_every,

@@ -255,9 +255,11 @@ def check_numpy_hex(scene: FreeExpansion) -> None:
 
 def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress, *,
                resume: bool = False, stop=None, nprocs: int = 1, threads: int = 1,
-               balance: str = "none", eam_points: int = EAM_POINTS) -> EngineRecord:
+               balance: str = "none", eam_points: int = EAM_POINTS,
+               pair_prepared: bool = False) -> EngineRecord:
     """The LAMMPS engine, in-process (``nprocs`` 1, ``threads`` OpenMP threads) or over
-    ``nprocs`` MPI ranks (:func:`pyspam.mpi_worker.run_mpi`, the same call on every rank)."""
+    ``nprocs`` MPI ranks (:func:`pyspam.mpi_worker.run_mpi`, the same call on every rank);
+    ``pair_prepared``: the pair's files are in ``run_dir`` already."""
     spec = pair_spec(scene, pair, eam_points)
     if pair == "table":
         extra = {"table_style": spec.style, "table_n": spec.n, "table_r_inner": spec.r_inner}
@@ -267,7 +269,7 @@ def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress, 
         extra = {}
     kwargs = dict(dt=scene.dt, dump_every=scene.dump_every, frames=scene.frames,
                   skin=NEIGHBOUR_SKIN, resume=resume, tilt=float(state.tilt), threads=threads,
-                  balance=balance)
+                  balance=balance, pair_prepared=bool(pair_prepared))
     if nprocs > 1:
         from .mpi_worker import run_mpi
 
@@ -450,15 +452,29 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
     from .errors import InstabilityError, Interrupted, PyspamError
     from .interrupt import StopRequest
 
+    prepared = False
     if analysis is not None:  # the state from the analysis process, while LAMMPS loads here
         analysis.request_state(scene)
         versions()  # meanwhile: loads the LAMMPS library (once per process) and asks its version
+        existed = Path(out).is_dir() if out is not None else Path("runs").is_dir()
+        run_dir = Path(out) if resume else new_run_dir(out, force, f"expand-L{scene.side}")
+        if engine == "lammps" and not resume:  # and writes the pair table (0.13 s)
+            pair_spec(scene, pair, eam_points).prepare(run_dir)
+            prepared = True
         state = analysis.state()
-        if state is None:
-            state = scene.initial_state()
+        if state is None:  # the worker could not: here, and so with the error, if any
+            try:
+                state = scene.initial_state()
+            except BaseException:
+                if prepared and not existed:  # a refused scene leaves nothing behind
+                    import shutil
+
+                    shutil.rmtree(run_dir if out is not None else Path("runs"),
+                                  ignore_errors=True)
+                raise
     else:
         state = scene.initial_state()
-    run_dir = Path(out) if resume else new_run_dir(out, force, f"expand-L{scene.side}")
+        run_dir = Path(out) if resume else new_run_dir(out, force, f"expand-L{scene.side}")
     options = {"engine": engine, "integrator": integrator, "pair": pair, "reversal": reversal}
     if pair == "eam" and engine == "lammps":
         options.update(eam_points=int(eam_points), max_table_error=float(max_table_error))
@@ -487,7 +503,7 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
             if engine == "lammps":
                 md = run_lammps(scene, run_dir, state, pair, progress, resume=resume, stop=stop,
                                 nprocs=nprocs, threads=threads, balance=balance,
-                                eam_points=eam_points)
+                                eam_points=eam_points, pair_prepared=prepared)
             else:
                 md = run_numpy(scene, run_dir, state, integrator, progress, resume=resume,
                                stop=stop)
