@@ -142,6 +142,7 @@ def fit_in_side(summary: list[dict]) -> dict:
 
 def figure(rows: list[dict], path: Path) -> None:
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -174,6 +175,8 @@ def figure(rows: list[dict], path: Path) -> None:
     ax[2].axhline(0, color="k", lw=0.5)
     ax[2].set(xscale="log", xlabel="N", ylabel="per particle (k)",
               title="E(2 tau) (filled) and Delta S_lag (open)")
+    ax[2].set_xticks(sizes, [str(n) for n in sizes])
+    ax[2].xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax[0].legend(fontsize=8)
     ax[1].legend(fontsize=7)
     fig.tight_layout()
@@ -181,7 +184,7 @@ def figure(rows: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def markdown(summary: list[dict], h: float, wall: float) -> str:
+def markdown(summary: list[dict], h: float) -> str:
     lines = [f"Conjecture study, h = {h:g}: per N the mean over its runs (seeds x tangent bases) "
              "+- the standard error of that mean; per particle, time unit m/(D rho0).", "",
              "| N | runs | h_eq | h(0+) - h_eq | min h - h_eq | late gap h - h_eq | E = int (h - h_eq) dt "
@@ -199,8 +202,8 @@ def markdown(summary: list[dict], h: float, wall: float) -> str:
     if math.isfinite(fit["b"]):
         lines += ["", f"E against the side L (weighted least squares over the sizes): E = "
                   f"{fit['a']:.2f} +- {fit['a_se']:.2f} + ({fit['b']:.4f} +- {fit['b_se']:.4f}) L."]
-    lines += ["", f"ln 4 = {LN4:.4f}. This call: {wall:.0f} s of wall time (wall (s) above: the "
-              "runs' own MD time, summed)."]
+    lines += ["", f"ln 4 = {LN4:.4f}. wall (s): the runs' own MD time, summed (the call's own "
+              "wall time, which depends on what was already done, goes to stderr)."]
     return "\n".join(lines) + "\n"
 
 
@@ -247,7 +250,8 @@ def main(argv=None) -> int:
         for r in rows:
             w.writerow({k: (f"{r[k]:.6g}" if isinstance(r[k], float) else r[k]) for k in keys})
     summary = summarise(rows)
-    text = markdown(summary, args.h, wall)
+    text = markdown(summary, args.h)
+    print(f"{len(jobs)} runs asked, {wall:.0f} s of wall time", file=sys.stderr)
     (out / f"{stem}.md").write_text(text)
     (out / f"{stem}.json").write_text(json.dumps({"h": args.h, "summary": summary,
                                                   "fit_E_in_L": fit_in_side(summary),
