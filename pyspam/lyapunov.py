@@ -178,7 +178,7 @@ def orthonormalise(tan: Tangent, jac: TangentMap) -> tuple[Tangent, np.ndarray]:
 
 def spectrum(x, v, box, kernel, *, dt: float, steps: int, n_vectors: int | None = None,
              qr_every: int = 1, m: float = 1.0, D: float = 1.0, seed: int = 0, skin: float = 1.0,
-             on_qr=None, integrator: str = "verlet"):
+             on_qr=None, integrator: str = "verlet", blas_threads: int = 1):
     """The Lyapunov spectrum of velocity Verlet (or RK4) for the Lucy pair potential from ``(x, v)``.
 
     Parameters
@@ -198,6 +198,9 @@ def spectrum(x, v, box, kernel, *, dt: float, steps: int, n_vectors: int | None 
         ln R_ii): what a study records along the way (its entropies, the local exponents).
     integrator : {"verlet", "rk4"}
         :func:`verlet_tangent_step` or :func:`rk4_tangent_step`.
+    blas_threads : int
+        BLAS threads for the QR steps and products (threadpoolctl; one is faster at these sizes,
+        and OpenBLAS's spinning threads are far slower when the other core is busy).
 
     Returns
     -------
@@ -218,6 +221,8 @@ def spectrum(x, v, box, kernel, *, dt: float, steps: int, n_vectors: int | None 
     >>> res["exponents"].shape, res["sum_per_qr"] < 1e-12
     ((256,), True)
     """
+    from threadpoolctl import threadpool_limits
+
     from .numpy_engine import Periodic, drive
     from .spam import SpamForce
 
@@ -246,7 +251,8 @@ def spectrum(x, v, box, kernel, *, dt: float, steps: int, n_vectors: int | None 
         return t
 
     step = TANGENT_STEPS[integrator]
-    tan = drive(tan, lambda t: step(t, dt, force, jac), steps, [(Periodic(qr_every), qr)])
+    with threadpool_limits(limits=blas_threads, user_api="blas"):
+        tan = drive(tan, lambda t: step(t, dt, force, jac), steps, [(Periodic(qr_every), qr)])
     logs = np.array(logs)
     interval = qr_every * dt
     sums = logs.sum(axis=1)
