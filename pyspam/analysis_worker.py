@@ -82,6 +82,10 @@ class ConcurrentAnalysis:
         except AnalysisFailed:
             return None
 
+    def alive(self) -> bool:
+        """Whether the worker is still running (a dead one means: analyse after the MD)."""
+        return self._proc.poll() is None
+
     def start(self, dump, final, *, dt: float, kernel, m: float, eos, grid, tau) -> None:
         """What to analyse (the worker has been importing meanwhile)."""
         self._send(("start", {"dump": str(Path(dump).resolve()),

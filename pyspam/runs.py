@@ -472,6 +472,8 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
                     shutil.rmtree(run_dir if out is not None else Path("runs"),
                                   ignore_errors=True)
                 raise
+        if not analysis.alive():  # it could not even start: the analysis follows the MD
+            analysis = None
     else:
         state = scene.initial_state()
         run_dir = Path(out) if resume else new_run_dir(out, force, f"expand-L{scene.side}")
