@@ -212,7 +212,8 @@ class _Recorder:
 
 
 def _initial(scene: LyapunovScene):
-    """(x, v, t, step) at the start of the warm-up: the lattice run back ``warmup`` tau."""
+    """``(x, v, t, step, box)`` at the start of the warm-up: the lattice run back ``warmup``
+    tau (velocities reversed, then reversed again)."""
     from .numpy_engine import sample_trajectory
 
     st = scene.expansion.initial_state()
@@ -273,8 +274,8 @@ def _resume_hint(run_dir: Path) -> str:
 
 
 def run_lyapunov(scene: LyapunovScene, out=None, *, force: bool = False, verbose: bool = False,
-             command_line: str = "", resume: bool = False, checkpoint_every: int | None = None,
-             blas_threads: int = 1) -> LyapunovReport:
+                 command_line: str = "", resume: bool = False,
+                 checkpoint_every: int | None = None, blas_threads: int = 1) -> LyapunovReport:
     """Run ``scene`` with its tangent vectors and write ``results.h5`` in the run directory.
 
     ``results.h5``: root attributes (the scene's parameters, :func:`summary`, the energy error,
@@ -311,10 +312,13 @@ def run_lyapunov(scene: LyapunovScene, out=None, *, force: bool = False, verbose
     every = checkpoint_every or scene.frame_every  # checkpoints fall on QR steps
     every = scene.qr_every * max(1, int(round(every / scene.qr_every)))
     k = scene.n_vectors
-    x, v, t_start, step0, box = _initial(scene)
+    start = dict(np.load(run_dir / CHECKPOINT_FILE)) if resume else None
+    if start is None:
+        x, v, t_start, step0, box = _initial(scene)
+    else:  # the checkpoint holds the state: no warm-up to redo, only the box
+        box = exp.box_extent
     force = SpamForce(box, kernel, eos, m=exp.m)
     jac = TangentMap(force, box, kernel, exp.m, exp.D)
-    start = dict(np.load(run_dir / CHECKPOINT_FILE)) if resume else None
     rec = _Recorder(start)
     if start is None:
         dx, dv = random_basis(scene.n, 2, k, scene.basis_seed)
