@@ -196,6 +196,8 @@ def run_mpi(run_dir, x, v, box_lo, box_hi, *, pair, nprocs: int, progress=None, 
         check_mpi(nprocs)  # raises with the reason
     for stale in [RESULT_FILE, *(p.name for p in run_dir.glob(ERROR_GLOB))]:
         (run_dir / stale).unlink(missing_ok=True)
+    if not kwargs.get("resume"):  # progress (and the concurrent analysis) read it: not an old one
+        (run_dir / CHECKPOINT_FILE).unlink(missing_ok=True)
     tmp = run_dir / f".{STATE_FILE}.tmp.npz"
     np.savez(tmp, x=np.asarray(x, float), v=np.asarray(v, float), box_lo=np.asarray(box_lo, float),
              box_hi=np.asarray(box_hi, float))

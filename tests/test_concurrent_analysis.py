@@ -119,3 +119,20 @@ def test_killed_analysis_is_one_line_and_its_command_redoes_it(tmp_path):
     _, redone = read_results(out / "results.h5")
     _, series = read_results(whole / "results.h5")
     _same(redone, {k: series[k] for k in redone})
+
+
+def test_two_ranks_over_an_old_run(tmp_path):
+    """--np 2 reports its frames from checkpoint.json; over an old run (--force) the old
+    checkpoint must not tell the analysis that frames are whole before they are written."""
+    out = tmp_path / "run"
+    args = ["expand", "--side", 48, "--t-end", 1.0, "--frames", 9, "--quiet", "--out", out]
+    for extra in (["--seed", 7], ["--force"]):  # the old run another gas: its frames differ
+        p = run_cli(*args, "--np", 2, *extra)
+        assert p.returncode == 0, p.stderr
+    serial = tmp_path / "serial"
+    p = run_cli(*args[:-1], serial, "--np", 1)
+    assert p.returncode == 0, p.stderr
+    _, a = read_results(out / "results.h5")
+    _, b = read_results(serial / "results.h5")
+    assert np.array_equal(a["step"], b["step"])
+    assert np.allclose(a["S_lag"], b["S_lag"], rtol=0, atol=1e-6)  # ranks: round-off only
