@@ -56,7 +56,10 @@ def error_report(attrs: dict) -> str:
     times = []
     if "wall_md" in attrs:
         times.append(f"MD {attrs['wall_md']:.1f} s")
-    times.append(f"analysis {attrs['wall_analysis']:.1f} s")
+    if attrs.get("analysis_beside_md"):  # what is left of it once the MD is done
+        times.append(f"analysis after the MD {attrs['wall_analysis']:.1f} s (it ran beside it)")
+    else:
+        times.append(f"analysis {attrs['wall_analysis']:.1f} s")
     if "wall_total" in attrs:
         times.append(f"total {attrs['wall_total']:.1f} s")
     # "method: error: ..." read like a failure; the method, then its errors, then its times

@@ -576,6 +576,7 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
         "energy_error_max": float(np.max(np.abs(series["energy_error"]))),
         "md_energy_error_max": float(np.max(np.abs(md.energy_error))),
         "wall_md": md.wall_md, "wall_md_setup": md.wall_setup, "wall_analysis": t2 - t1,
+        "analysis_beside_md": analysis is not None,  # then wall_analysis is the wait after it
         **extra, "complete": True, "resumed": bool(resume),
         "entropies": f"the {scene.dim}D ideal gas's" if entropies_defined(scene.eos, scene.dim)
         else f"none (NaN): {scene.eos.describe()} is not the {scene.dim}D ideal gas; the energies "

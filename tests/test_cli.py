@@ -91,3 +91,7 @@ def test_the_error_line_names_the_method_then_its_errors_then_its_times():
     assert line == ("lammps-verlet-table-linear-20000 | energy error 1.3e-06 (analysis of the "
                     "float32 dump); 1.2e-06 (lammps float64); table error 1.0e-04 force, 4.2e-07 "
                     "energy | run time: MD 8.1 s, analysis 0.7 s, total 9.3 s")
+    beside = error_report({"energy_error_max": 1e-6, "wall_analysis": 0.04, "wall_md": 7.0,
+                           "analysis_beside_md": 1})
+    assert beside.endswith("| run time: MD 7.0 s, analysis after the MD 0.0 s (it ran beside "
+                           "it)")
