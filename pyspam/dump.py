@@ -4,9 +4,9 @@ Columns ``id x y z vx vy vz`` (``z`` and ``vz`` are zero: MDAnalysis's LAMMPS re
 in 2D), atoms sorted by id, floats at full double precision (``%.17g``), the plain 9-line header that
 MDAnalysis parses. The LAMMPS engine asks LAMMPS for exactly this format
 (``dump_modify sort id format float %.17g``); other engines write it with :func:`write_frame`.
-Reading is :class:`pyspam.dump_reader.FastDumpReader` (also reachable here as
-``pyspam.dump.FastDumpReader``), kept apart because it imports MDAnalysis, which the engines,
-writing only, do not need.
+Reading is :class:`pyspam.dump_reader.FastDumpReader`, kept apart because it imports MDAnalysis,
+which the engines, writing only, do not need (and it imports this module's columns, not the other
+way round).
 """
 
 from __future__ import annotations
@@ -70,11 +70,3 @@ def write_frame(fh, step: int, box_lo, box_hi, x, v, ids=None, tilt: float = 0.0
     table[:, 1:1 + dim] = x[order]
     table[:, 4:4 + dim] = v[order]
     np.savetxt(fh, table, fmt=["%d"] + [FLOAT_FORMAT] * 6)
-
-
-def __getattr__(name):  # the reader needs MDAnalysis: imported when first asked for (issue 17)
-    if name == "FastDumpReader":
-        from .dump_reader import FastDumpReader
-
-        return FastDumpReader
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
