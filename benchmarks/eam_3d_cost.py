@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 from pyspam.lammps_engine import LOG_FILE, LammpsSession, lammps_version, setup_commands
-from pyspam.runs import pair_spec
+from pyspam.run_options import pair_spec
 from pyspam.scenes import FreeExpansion
 
 

@@ -13,7 +13,8 @@ Layers (data flows one way, top to bottom):
 * analysis and storage: :mod:`pyspam.dump`, :mod:`pyspam.fastsum`, :mod:`pyspam.fields`,
   :mod:`pyspam.analysis`, :mod:`pyspam.exact`, :mod:`pyspam.shear_stats`, :mod:`pyspam.results`,
   :mod:`pyspam.rundir` (run directories opened for reading), :mod:`pyspam.plots`;
-* pipelines and studies: :mod:`pyspam.runs` and :mod:`pyspam.report`, :mod:`pyspam.shear_pipeline`,
+* pipelines and studies: :mod:`pyspam.runs` (its options checked in :mod:`pyspam.run_options`)
+  and :mod:`pyspam.report`, :mod:`pyspam.shear_pipeline`,
   :mod:`pyspam.interrupt`, :mod:`pyspam.stability`, :mod:`pyspam.extremes`, :mod:`pyspam.accuracy`
   and :mod:`pyspam.accuracy_report`, :mod:`pyspam.exact_study`, :mod:`pyspam.validate`,
   :mod:`pyspam.movie` (the animation of a run), :mod:`pyspam.lyapunov_run` (the Lyapunov scene

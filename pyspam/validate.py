@@ -25,7 +25,8 @@ from . import numpy_engine as ne
 from .eos import IsomorphicIdealGas
 from .lammps_engine import lammps_forces, sample_trajectory
 from .analysis import entropies_defined
-from .runs import expand, new_run_dir, pair_spec
+from .run_options import pair_spec
+from .runs import expand, new_run_dir
 from .scenes import FreeExpansion
 from .pair_spec import LeptonSpec, TableSpec
 from .space import Box
