@@ -105,7 +105,12 @@ def _explain(exc: LammpsError, dt: float, h: float, rho_max: float, v_max: float
 class _FrameActions(ChunkActions):
     """The free expansion's actions: one chunk per dumped frame, then its thermo, a checkpoint
     (a restart file and ``checkpoint.json`` with the thermo so far) and progress; the energy
-    guard (``lammps_inputs/guard.in``) from the first frame on, its reference the energy there."""
+    guard (``lammps_inputs/guard.in``) from the first frame on, its reference the energy there,
+    checked on every frame's last step. There LAMMPS tallies the potential energy for the thermo
+    output anyway; any ``fix halt`` on a variable makes it tally the energy on the fix's own steps
+    too, and checking every 10 steps cost 0.26-0.3 s of the default run's 5.7 s (issue 17,
+    benchmarks/RESULTS.md). A blow-up between frames that the guard would catch late stops LAMMPS
+    itself first (lost atoms, a pair inside the table's first point), in one line with a hint."""
 
     def __init__(self, s, run_dir, rec, *, pair, e0, e_self, m, threshold, dump_every, frames,
                  tilt, rank0, first, extra, progress, explain, unstable, stopped):
@@ -120,7 +125,7 @@ class _FrameActions(ChunkActions):
         if self.e0 is not None and not self.guarded and math.isfinite(self.threshold):
             self.s.commands(fill_template("guard", {
                 "e_self": self.e_self, "e0": self.e0, "threshold": self.threshold,
-                "check_every": max(1, min(int(self.dump_every), 10))}))
+                "check_every": int(self.dump_every)}))
             self.guarded = True
 
     def failure(self, loop, step, end):
@@ -202,7 +207,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
     progress : callable, optional
         Called as ``progress(frames_done, frames)`` after each frame.
     energy_threshold : float, optional
-        Stop (LAMMPS ``fix halt``, checked every few steps) and raise
+        Stop (LAMMPS ``fix halt``, checked on every frame's last step) and raise
         :class:`~pyspam.errors.InstabilityError` once the relative total-energy error passes it or
         is not finite. Default :data:`pyspam.stability.ENERGY_THRESHOLD`; ``math.inf`` switches
         the guard off.
