@@ -40,8 +40,11 @@ def wrap_function(mod, name: str) -> None:
 
 def main(argv=None) -> int:
     import pyspam.cli as cli
+    from pyspam.analysis_worker import start_early
 
     mark("import pyspam.cli")
+    start_early()  # as cli.main does for expand, before it builds the parser
+    mark("start_early")
     cli.build_parser()
     mark("build_parser")
     import pyspam.lammps_loop as loop

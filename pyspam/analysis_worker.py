@@ -167,8 +167,45 @@ class ConcurrentAnalysis:
         return False
 
 
+#: a worker started before the command line was parsed (:func:`start_early`), not yet taken
+_EARLY: list[ConcurrentAnalysis] = []
+
+
+def start_early() -> None:
+    """Start the analysis process now, before the caller's own imports (``pyspam expand`` calls
+    this before it builds its parser). The worker loads numba's compiled sums at once
+    (:func:`_prewarm`), so its 0.4-0.5 s of start-up overlaps the pipeline's instead of following
+    the first request (issue 17). Unused, it exits when this process does (end of its input)."""
+    if not any(w.alive() for w in _EARLY):
+        _EARLY.append(ConcurrentAnalysis())
+
+
+def take() -> ConcurrentAnalysis:
+    """The worker :func:`start_early` started, if it is still running, or a new one."""
+    while _EARLY:
+        worker = _EARLY.pop()
+        if worker.alive():
+            return worker
+        worker.close()
+    return ConcurrentAnalysis()
+
+
 # ------------------------------------------------------------------------------------------------
 # the worker
+
+def _prewarm() -> None:
+    """Import numba and load the compiled density sums a block's initial state needs (its
+    first call loads the cached machine code: 0.25-0.3 s here), before any request comes."""
+    try:
+        import numpy as np
+
+        from .fields import particle_fields
+        from .kernels import Lucy
+
+        x = np.stack(np.meshgrid(np.arange(4.0), np.arange(4.0)), axis=-1).reshape(-1, 2)
+        particle_fields(x, np.zeros_like(x), (13.0, 13.0), Lucy(6.0))
+    except Exception:  # only a warm-up: the real call reports its own errors
+        pass
 
 class _Follower:
     """Reads and analyses the dump's frames as they become complete."""
@@ -262,6 +299,7 @@ def main() -> int:
         pickle.dump(msg, out, protocol=pickle.HIGHEST_PROTOCOL)
         out.flush()
 
+    _prewarm()
     try:
         kind, params = pickle.load(inp)
         if kind == "state":  # first of all: the pipeline waits for it

@@ -399,6 +399,10 @@ def _lyapunov(args, command_line: str, argv) -> int:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["expand"] and not {"-h", "--help"} & set(argv):
+        from .analysis_worker import start_early
+
+        start_early()  # its start-up overlaps the parser's imports (issue 17)
     parser = build_parser()
     if not argv:  # ``pyspam`` alone: what it can do
         print(parser.format_help(), end="")

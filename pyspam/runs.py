@@ -298,9 +298,9 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     with contextlib.ExitStack() as stack:
         analysis = None
         if concurrent_analysis:  # started first: its imports overlap the set-up and the MD
-            from .analysis_worker import ConcurrentAnalysis
+            from .analysis_worker import take
 
-            analysis = stack.enter_context(ConcurrentAnalysis())
+            analysis = stack.enter_context(take())
         return _expand(scene, out, engine, integrator, pair, reversal, force, verbose,
                        command_line, resume, nprocs, threads, balance, parallel, eam_points,
                        max_table_error, eam_measured if pair == "eam" and engine == "lammps"

@@ -8,8 +8,6 @@ from .cli_args import check_resume_alone, integer, number
 from .kernels import check_nonnegative
 from .errors import ParameterError
 from .shear import TABLE_RATES, Shear
-from .shear_pipeline import (ShearReport, _read_run, default_time, report_lines, resume_shear,
-                             shear, shear_table)
 
 
 def add_shear_parser(subparsers) -> argparse.ArgumentParser:
@@ -48,6 +46,10 @@ def add_shear_parser(subparsers) -> argparse.ArgumentParser:
 def run_shear_command(args, command_line: str = "", argv=()) -> int:
     """Run ``pyspam shear`` from parsed arguments; raise ParameterError/PyspamError on bad input.
     ``argv`` (the command line's arguments) is checked for options given beside ``--resume``."""
+    # here, not at the top: the parser of every pyspam command imports this module (issue 17)
+    from .shear_pipeline import (ShearReport, _read_run, default_time, report_lines,
+                                 resume_shear, shear, shear_table)
+
     if args.resume is not None:
         check_resume_alone(argv)
         rep = resume_shear(args.resume, verbose=not args.quiet, command_line=command_line)

@@ -136,3 +136,20 @@ def test_two_ranks_over_an_old_run(tmp_path):
     _, b = read_results(serial / "results.h5")
     assert np.array_equal(a["step"], b["step"])
     assert np.allclose(a["S_lag"], b["S_lag"], rtol=0, atol=1e-6)  # ranks: round-off only
+
+
+def test_the_early_worker_waits_for_the_run_and_a_refused_command_touches_nothing(tmp_path):
+    """``pyspam expand`` starts the analysis process before it builds its parser (issue 17); a
+    command refused afterwards leaves that worker idle (no file written), and the next run takes
+    it rather than starting another."""
+    from pyspam import analysis_worker
+    from pyspam.cli import main
+
+    out = tmp_path / "refused"
+    assert main(["expand", "--side", "-3", "--out", str(out), "--quiet"]) == 2
+    assert not out.exists()
+    early = [w for w in analysis_worker._EARLY if w.alive()]
+    assert len(early) == 1
+    run = expand(FreeExpansion(side=12, t_end=0.25, frames=3), tmp_path / "run")
+    assert analysis_worker._EARLY == [] and not early[0].alive()  # taken, used and ended
+    assert run.attrs["analysis_beside_md"] and len(run.series["step"]) == 3
