@@ -10,7 +10,9 @@ it is complete (``frames_ready``), with MDAnalysis's own LAMMPS dump reader
 :func:`pyspam.analysis.timestep_row`, the very function :class:`~pyspam.analysis.SPAMAnalysis`
 computes a frame with: the series are bit for bit those of ``pyspam analyze`` of the same dump.
 At the end it hands the series back, then writes ``results.h5`` and the figure with the
-attributes the pipeline adds.
+attributes the pipeline adds. When LAMMPS dumps binary frames (:mod:`pyspam.dump_frames`), the
+worker first appends each to the text dump (with a LAMMPS instance of its own), then reads it
+back from there like any frame: the text dump is formatted on the core the MD leaves free.
 
 The two processes talk through the worker's stdin and stdout (pickled tuples); the worker's
 stderr goes to a temporary file whose last line a failure quotes. The worker runs in its own
@@ -86,11 +88,18 @@ class ConcurrentAnalysis:
         """Whether the worker is still running (a dead one means: analyse after the MD)."""
         return self._proc.poll() is None
 
-    def start(self, dump, final, *, dt: float, kernel, m: float, eos, grid, tau) -> None:
-        """What to analyse (the worker has been importing meanwhile)."""
+    def start(self, dump, final, *, dt: float, kernel, m: float, eos, grid, tau,
+              convert: dict | None = None) -> None:
+        """What to analyse (the worker has been importing meanwhile). ``convert``: the frames
+        come as binary files for the worker to append to the text dump first
+        (:mod:`pyspam.dump_frames`), ``{"run_dir": ..., "dim": ..., "text_frames": frames
+        already in the text dump}``."""
+        if convert is not None:
+            convert = {**convert, "run_dir": str(Path(convert["run_dir"]).resolve())}
         self._send(("start", {"dump": str(Path(dump).resolve()),
                               "final": str(Path(final).resolve()), "dt": dt, "kernel": kernel,
-                              "m": m, "eos": eos, "grid": grid, "tau": tau}))
+                              "m": m, "eos": eos, "grid": grid, "tau": tau,
+                              "convert": convert}))
 
     # --- messages ----------------------------------------------------------------------------
     def _send(self, msg) -> None:
@@ -222,6 +231,29 @@ class _Follower:
         self.reader = None
         self.error = None
         self.np = np
+        self.text = None  # the converter of binary frames, if the frames come so
+        if p.get("convert"):
+            from .lammps_session import load_lammps
+
+            self.in_text = int(p["convert"]["text_frames"])
+            try:  # the library loads now, while the MD starts
+                load_lammps()
+            except Exception as exc:
+                self.error = f"the dump's converter: {type(exc).__name__}: {exc}"
+
+    def _convert(self, ready: int) -> None:
+        """Append the binary frames up to frame ``ready`` to the text dump."""
+        from .dump_frames import TextDump, frame_path, frame_steps
+
+        run_dir = self.p["convert"]["run_dir"]
+        if self.text is None:  # once frame 0 is dumped, the run's data file is whole
+            self.text = TextDump(run_dir, self.p["convert"]["dim"]).__enter__()
+        while self.in_text < ready:
+            steps = frame_steps(run_dir)
+            if not steps:
+                raise FileNotFoundError(f"no binary frame for frame {self.in_text}")
+            self.text.append(frame_path(run_dir, steps[0]))
+            self.in_text += 1
 
     def _open(self, ready: int):
         from .dump_reader import FastDumpReader
@@ -244,6 +276,8 @@ class _Follower:
         if self.error is not None:
             return
         try:
+            if self.p.get("convert"):
+                self._convert(ready)
             while len(self.rows) < ready:
                 if self.reader is None:
                     self.reader = self._open(ready)  # reads frame 0 itself

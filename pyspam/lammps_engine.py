@@ -41,6 +41,7 @@ from .lammps_session import (BALANCE, BALANCE_EVERY, BALANCE_THRESHOLD, DATA_FIL
                              balance_commands, check_close_pairs, fill_template, finalize_dump,
                              lammps_version, load_lammps, mpi_world, omp_commands, reopen_dump,
                              setup_commands, write_data_file)
+from .dump_frames import FRAMES_DIR, clear_frames, complete_text_dump
 from .results import write_json_atomic, write_npz_atomic
 from .pair_spec import EamSpec, LeptonSpec, TableSpec
 
@@ -177,7 +178,8 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
                        energy_threshold: float | None = None, rho_max: float = 1.0,
                        v_max: float | None = None, resume: bool = False,
                        stop=None, tilt: float = 0.0, threads: int = 1,
-                       balance: str = "none", pair_prepared: bool = False) -> LammpsRecord:
+                       balance: str = "none", pair_prepared: bool = False,
+                       binary_frames: bool = False) -> LammpsRecord:
     """Run the Lucy MD with velocity Verlet and dump ``frames`` frames, ``dump_every`` steps apart.
 
     Each frame interval is one LAMMPS ``run`` (with its set-up), followed by a checkpoint (a
@@ -231,6 +233,11 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
     pair_prepared : bool
         The pair's files are in ``run_dir`` already (``pair.prepare``; the pipeline writes them
         while it waits for the initial state).
+    binary_frames : bool
+        Dump each frame as a binary file (``frames/``, :mod:`pyspam.dump_frames`) for the
+        analysis process to make into the text dump, which then keeps its ``.part`` name here
+        (the caller finishes it); otherwise LAMMPS writes the text dump itself and this function
+        gives it its final name.
 
     Serially (one rank, one thread) the commands are exactly those of a run without these options.
     """
@@ -254,7 +261,11 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
         rec = {k: list(ckpt[k]) for k in ("step", "pe", "ke", "press")}
         wall_md = float(ckpt["wall_md"])  # the MD time of the sessions before (all of them)
         if rank0:
-            # keep the frames up to the checkpoint's; the resumed dump starts after it (delay)
+            # frames up to the checkpoint still binary (the analysis process was killed with
+            # the run) go to the text first; then the dump keeps the frames up to the
+            # checkpoint's, and the resumed dump starts after it (delay)
+            complete_text_dump(run_dir, n, np.shape(x)[1], dump_every,
+                               up_to=ckpt["checkpoint_step"])
             reopen_dump(run_dir, n, ckpt["frame"] + 1)
             pair.prepare(run_dir)
         lines = (["# --- resumed from the checkpoint at step %d ---" % ckpt["checkpoint_step"]]
@@ -266,13 +277,19 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
         wall_md = 0.0
         lines = (setup_commands(run_dir, x, v, box_lo, box_hi, pair, tilt,
                                 prepared=pair_prepared) if rank0 else [])
+        if rank0:
+            clear_frames(run_dir)  # an old run's (--force)
+    if rank0 and binary_frames:
+        (run_dir / FRAMES_DIR).mkdir(exist_ok=True)
     at = 1 if resume else 0  # OpenMP first (after the resume note): suffix before the styles
     lines[at:at] = omp_commands(threads)
-    lines += fill_template("free_expansion", {"skin": skin, "dt": dt, "dump_every": dump_every,
-                                              "dump_file": DUMP_PART,
-                                              "append": "yes" if resume else "no",
-                                              "dump_delay": ckpt["checkpoint_step"] + 1
-                                              if resume else 0})
+    lines += fill_template("free_expansion", {"skin": skin, "dt": dt, "dump_every": dump_every})
+    delay = ckpt["checkpoint_step"] + 1 if resume else 0
+    lines += (fill_template("dump_frames", {"dump_every": dump_every, "dump_delay": delay})
+              if binary_frames else
+              fill_template("dump_text", {"dump_every": dump_every, "dump_file": DUMP_PART,
+                                          "append": "yes" if resume else "no",
+                                          "dump_delay": delay}))
     lines += balance_commands(balance)
     extra = {"np": 1, "threads": int(threads), "balance": balance}
     with LammpsSession(run_dir, append=resume) as s:
@@ -307,7 +324,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
                 extra["atoms_per_rank_end"] = s.atoms_per_rank()
         finally:
             s.close_dumps()
-            if rank0:
+            if rank0 and not binary_frames:
                 finalize_dump(run_dir, n)
     # this session's times (a resumed run's checkpoint carries the MD time of all before it)
     extra["wall_md_all_sessions"] = wall_md

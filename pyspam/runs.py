@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import platform
 import shlex
 import time
@@ -18,7 +19,8 @@ import numpy as np
 from . import __version__
 from .errors import LammpsError, OutputExistsError, ParameterError
 from .kernels import Lucy
-from .lammps_engine import DUMP_FILE, DUMP_PART, INPUT_FILE, LOG_FILE, run_free_expansion
+from .lammps_engine import (CHECKPOINT_FILE, DUMP_FILE, DUMP_PART, INPUT_FILE, LOG_FILE,
+                            run_free_expansion)
 from .results import write_json_atomic, write_npz_atomic, write_results
 from .scenes import FreeExpansion, check_int
 from .series import SERIES, entropies_defined
@@ -117,10 +119,12 @@ class EngineRecord:
 def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress, *,
                resume: bool = False, stop=None, nprocs: int = 1, threads: int = 1,
                balance: str = "none", eam_points: int = EAM_POINTS,
-               pair_prepared: bool = False) -> EngineRecord:
+               pair_prepared: bool = False, binary_frames: bool = False) -> EngineRecord:
     """The LAMMPS engine, in-process (``nprocs`` 1, ``threads`` OpenMP threads) or over
     ``nprocs`` MPI ranks (:func:`pyspam.mpi_worker.run_mpi`, the same call on every rank);
-    ``pair_prepared``: the pair's files are in ``run_dir`` already."""
+    ``pair_prepared``: the pair's files are in ``run_dir`` already; ``binary_frames``: the frames
+    are dumped as binary files for the analysis process to make into the text dump
+    (:mod:`pyspam.dump_frames`; the caller then finishes the dump, :func:`finish_text_dump`)."""
     spec = pair_spec(scene, pair, eam_points)
     if pair == "table":
         extra = {"table_style": spec.style, "table_n": spec.n, "table_r_inner": spec.r_inner}
@@ -130,7 +134,8 @@ def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress, 
         extra = {}
     kwargs = dict(dt=scene.dt, dump_every=scene.dump_every, frames=scene.frames,
                   skin=NEIGHBOUR_SKIN, resume=resume, tilt=float(state.tilt), threads=threads,
-                  balance=balance, pair_prepared=bool(pair_prepared))
+                  balance=balance, pair_prepared=bool(pair_prepared),
+                  binary_frames=bool(binary_frames))
     if nprocs > 1:
         from .mpi_worker import run_mpi
 
@@ -186,6 +191,18 @@ def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progr
     x_final = cell.wrap(final.x) + state.box_lo
     return EngineRecord(np.asarray(rec.dump_steps), rec.total, x_final, final.v, rec.wall_time,
                      wall - rec.wall_time, info)
+
+
+def finish_text_dump(run_dir: Path, scene: FreeExpansion) -> None:
+    """Give a run's text dump its final name once every frame is in it: the binary frames the
+    analysis process did not format (it failed, or was stopped with the run) are formatted here
+    first (:func:`pyspam.dump_frames.complete_text_dump`, which cuts a half-written frame)."""
+    from .dump_frames import clear_frames, complete_text_dump
+
+    complete_text_dump(run_dir, scene.n, scene.dim, scene.dump_every)
+    if (run_dir / DUMP_PART).exists():  # whole frames only: each one written by one write_dump
+        os.replace(run_dir / DUMP_PART, run_dir / DUMP_FILE)
+    clear_frames(run_dir)
 
 
 def reversal_error(scene: FreeExpansion, state, engine: str, integrator: str, pair: str,
@@ -352,10 +369,18 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
         (run_dir / RESULTS_FILE).unlink(missing_ok=True)  # --force: no stale results remain
     base_attrs = {**scene.parameters(), **options, "np": nprocs, "threads": threads,
                   "balance": balance, "command_line": command_line, **versions()}
+    # LAMMPS dumps binary frames, which the analysis process formats as the text dump beside
+    # the MD (pyspam.dump_frames: 0.25 s of the default run's MD)
+    binary = engine == "lammps" and analysis is not None
     if analysis is not None:
+        convert = None
+        if binary:
+            text_frames = (json.loads((run_dir / CHECKPOINT_FILE).read_text())["frame"] + 1
+                           if resume else 0)
+            convert = {"run_dir": run_dir, "dim": scene.dim, "text_frames": text_frames}
         analysis.start(run_dir / DUMP_PART, run_dir / DUMP_FILE, dt=scene.dt,
                        kernel=scene.kernel, m=scene.m, eos=scene.eos, grid=scene.grid,
-                       tau=scene.tau)
+                       tau=scene.tau, convert=convert)
     try:
         with (progress_bar(verbose, scene.frames, f"{engine} MD (frames)", "frame") as bar,
               StopRequest() as stop):
@@ -368,7 +393,8 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
             if engine == "lammps":
                 md = run_lammps(scene, run_dir, state, pair, progress, resume=resume, stop=stop,
                                 nprocs=nprocs, threads=threads, balance=balance,
-                                eam_points=eam_points, pair_prepared=prepared)
+                                eam_points=eam_points, pair_prepared=prepared,
+                                binary_frames=binary)
             else:
                 md = run_numpy(scene, run_dir, state, integrator, progress, resume=resume,
                                stop=stop)
@@ -376,6 +402,13 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
         exc.run_dir = run_dir
         if analysis is not None:  # the frames so far are analysed below, as after any run
             analysis.kill()
+        if binary:  # the frames it had not formatted yet
+            try:
+                finish_text_dump(run_dir, scene)
+            except PyspamError:  # a damaged frame: the whole frames before it are kept
+                from .lammps_engine import finalize_dump
+
+                finalize_dump(run_dir, scene.n)
         reason = f"{type(exc).__name__}: {exc}"
         try:
             kept = _partial_results(run_dir, scene, base_attrs, reason, getattr(exc, "step", None))
@@ -405,11 +438,15 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
         try:
             series = analysis.series(len(md.step))
         except AnalysisFailed as exc:  # the MD is done and its dump whole: say how to redo
+            if binary:  # the frames it had not formatted, formatted here
+                finish_text_dump(run_dir, scene)
             done = f" after {exc.frames_done} frames" if exc.frames_done >= 0 else ""
             raise PyspamError(
                 f"the analysis running beside the MD failed{done} ({exc}); the MD is complete "
                 f"and its dump keeps all {len(md.step)} frames, with the log, in {run_dir}; "
                 f"{redo}") from None
+        if binary:
+            finish_text_dump(run_dir, scene)
     else:
         from .analysis import analyze_universe, open_dump
 

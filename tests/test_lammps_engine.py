@@ -113,14 +113,19 @@ def test_energy_guard_stops_unstable_run(tmp_path):
 
 
 def test_template_takes_only_numbers_and_words():
-    good = {"skin": 1.0, "dt": 0.05, "dump_every": 5, "dump_file": "t.dump", "append": "no",
-            "dump_delay": 0}
+    good = {"skin": 1.0, "dt": 0.05, "dump_every": 5}
     lines = fill_template("free_expansion", good)
     assert "timestep        0.050000000000000003" in lines
-    for key, bad in [("dump_file", "t.dump\nshell rm -rf /"), ("dump_file", "a b"),
-                     ("dump_file", "${x}"), ("dt", "0.05"), ("dump_every", True)]:
+    dump = {"dump_every": 5, "dump_file": "t.dump", "append": "no", "dump_delay": 0}
+    assert any(line.startswith("dump ") and " t.dump " in line
+               for line in fill_template("dump_text", dump))
+    for name, values, key, bad in [
+            ("dump_text", dump, "dump_file", "t.dump\nshell rm -rf /"),
+            ("dump_text", dump, "dump_file", "a b"), ("dump_text", dump, "dump_file", "${x}"),
+            ("free_expansion", good, "dt", "0.05"), ("free_expansion", good, "dump_every", True),
+            ("dump_frames", {"dump_every": 5, "dump_delay": 0}, "dump_delay", "0 shell ls")]:
         with pytest.raises(TypeError):
-            fill_template("free_expansion", {**good, key: bad})
+            fill_template(name, {**values, key: bad})
     with pytest.raises(ParameterError):
         fill_template("free_expansion", {**good, "dt": math.nan})
     with pytest.raises(KeyError):

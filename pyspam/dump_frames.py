@@ -1,0 +1,209 @@
+"""Engine layer, LAMMPS: the dump written as binary frames and made into the text dump beside the
+MD.
+
+Formatting the text dump (seven columns at ``%.17g``) cost LAMMPS 0.25 s of the default run's
+5.7 s, against 0.01 s for the same frames as binary files (``benchmarks/lammps_variants.py``,
+issue 17), and LAMMPS does it on the MD's own core. So when the analysis runs in a second process
+(:mod:`pyspam.analysis_worker`), LAMMPS writes each frame as a binary file
+(``frames/trajectory.<step>.bin``: exact doubles, sorted by id, ``lammps_inputs/dump_frames.in``)
+and that process appends it to the text dump with a LAMMPS instance of its own
+(:class:`TextDump`): the frame's positions and velocities are set exactly (no remapping into the
+box, which ``read_dump`` would do) and ``write_dump`` writes them with the run's own format, so
+the text dump holds the very bytes LAMMPS writes directly (tested against a text dump of the same
+run). Frames the analysis process did not convert (it failed, the run was interrupted, or the
+process was killed) are converted by the pipeline itself (:func:`complete_text_dump`); a
+resumed run converts those up to its checkpoint first. The text dump stays the one trajectory
+users and ``pyspam analyze`` read; the binary files are deleted once converted.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import DumpError
+from .lammps_session import (DATA_FILE, DUMP_FILE, DUMP_PART, _working_directory,
+                             fill_template, finalize_dump, load_lammps)
+
+FRAMES_DIR = "frames"
+#: the columns of the dump, in the order the analysis reads them
+COLUMNS = ("id", "x", "y", "z", "vx", "vy", "vz")
+_MAGIC = b"DUMPCUSTOM"
+
+
+def frame_steps(run_dir) -> list[int]:
+    """The steps of the binary frames waiting in ``run_dir/frames``, in order."""
+    d = Path(run_dir) / FRAMES_DIR
+    if not d.is_dir():
+        return []
+    steps = []
+    for f in d.iterdir():
+        parts = f.name.split(".")
+        if len(parts) == 3 and parts[0] == "trajectory" and parts[2] == "bin" and parts[1].isdigit():
+            steps.append(int(parts[1]))
+    return sorted(steps)
+
+
+def frame_path(run_dir, step: int) -> Path:
+    return Path(run_dir) / FRAMES_DIR / f"trajectory.{int(step)}.bin"
+
+
+@dataclass
+class BinaryFrame:
+    """One frame of a LAMMPS ``dump custom`` binary file (format revision 2)."""
+
+    step: int
+    triclinic: int
+    bounds: np.ndarray  # xlo xhi ylo yhi zlo zhi (the bounding box if triclinic)
+    tilt: np.ndarray    # xy xz yz (zeros if not triclinic)
+    columns: tuple
+    data: np.ndarray    # (natoms, len(columns)), float64
+
+
+def read_binary_frame(path) -> BinaryFrame:
+    """Read a one-frame LAMMPS binary dump file (``dump custom`` to a ``.bin`` name): a
+    negative magic-string length, ``DUMPCUSTOM``, endianness 1, revision 2, then the step, the
+    atom count, the box, the columns and the data in chunks (one per writing rank)."""
+    buf = Path(path).read_bytes()
+    pos = 0
+
+    def take(fmt: str):
+        nonlocal pos
+        try:
+            out = struct.unpack_from("<" + fmt, buf, pos)
+        except struct.error:
+            raise DumpError(f"{path}: a binary frame cut short at byte {pos}") from None
+        pos += struct.calcsize("<" + fmt)
+        return out if len(out) > 1 else out[0]
+
+    magic_len = -take("q")
+    if buf[pos:pos + magic_len] != _MAGIC:
+        raise DumpError(f"{path}: not a LAMMPS dump custom binary file")
+    pos += magic_len
+    endian, revision = take("ii")
+    if (endian, revision) != (1, 2):
+        raise DumpError(f"{path}: binary dump endianness {endian} / revision {revision} "
+                        "(this reader knows 1 / 2)")
+    step, natoms, triclinic = take("q"), take("q"), take("i")
+    take("6i")  # the boundary flags
+    bounds = np.array(take("6d"))
+    tilt = np.array(take("3d")) if triclinic else np.zeros(3)
+    size_one = take("i")
+    n_units = take("i")  # the unit style (empty unless dump_modify units yes)
+    pos += n_units
+    if take("b"):  # the time (dump_modify time yes)
+        take("d")
+    n_col = take("i")
+    columns = tuple(buf[pos:pos + n_col].decode().split())
+    pos += n_col
+    chunks = []
+    for _ in range(take("i")):
+        n = take("i")
+        if pos + 8 * n > len(buf):
+            raise DumpError(f"{path}: a binary frame cut short at byte {pos}")
+        chunks.append(np.frombuffer(buf, "<f8", n, pos))
+        pos += 8 * n
+    data = np.concatenate(chunks) if chunks else np.empty(0)
+    if pos != len(buf) or data.size != natoms * size_one or len(columns) != size_one:
+        raise DumpError(f"{path}: a binary frame of {natoms} atoms x {size_one} columns does not "
+                        f"match its {data.size} values and columns {columns}")
+    return BinaryFrame(int(step), int(triclinic), bounds, tilt, columns,
+                       data.reshape(int(natoms), int(size_one)))
+
+
+class TextDump:
+    """Appends binary frames to the run's text dump (``trajectory.lammpstrj.part``) through a
+    LAMMPS instance of its own, which holds the run's atoms (read from its data file) and writes
+    each frame with ``write_dump``, exactly as the run's own text dump would be written.
+
+    Use as a context manager; :meth:`append` converts one binary frame and deletes it.
+    """
+
+    def __init__(self, run_dir, dim: int):
+        self.run_dir = Path(run_dir).resolve()
+        self.dim = int(dim)
+        self.lmp = None
+
+    def __enter__(self):
+        lammps = load_lammps()
+        self.lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+        with _working_directory(self.run_dir):  # LAMMPS sees pyspam's constant file names only
+            for line in fill_template("system", {"data_file": DATA_FILE, "m": 1.0,
+                                                 "dim": self.dim}):
+                if line.strip() and not line.lstrip().startswith("#"):
+                    self.lmp.command(line)
+        self.n = int(self.lmp.extract_setting("nlocal"))
+        ids = np.array(self.lmp.numpy.extract_atom("id")[:self.n])
+        if not np.array_equal(ids, np.arange(1, self.n + 1)):  # read_data keeps the file's order
+            raise DumpError("the converter's atoms are not in id order")
+        box = self.lmp.extract_box()  # boxlo, boxhi, xy, yz, xz, periodicity, box_change
+        self._bounds = np.array([box[0][0], box[1][0], box[0][1], box[1][1], box[0][2],
+                                 box[1][2]])
+        return self
+
+    def __exit__(self, *exc):
+        if self.lmp is not None:
+            self.lmp.close()
+            self.lmp = None
+        return False
+
+    def append(self, path) -> int:
+        """Append the binary frame at ``path`` to the text dump, then delete it; returns its step."""
+        frame = read_binary_frame(path)
+        if frame.columns != COLUMNS or len(frame.data) != self.n:
+            raise DumpError(f"{path}: columns {frame.columns} for {len(frame.data)} atoms; the "
+                            f"run dumps {COLUMNS} for {self.n}")
+        if not np.array_equal(frame.data[:, 0], np.arange(1, self.n + 1)):
+            raise DumpError(f"{path}: atoms not sorted by id")
+        if not frame.triclinic and not np.array_equal(frame.bounds, self._bounds):
+            raise DumpError(f"{path}: the box {frame.bounds.tolist()} is not the run's")
+        d = self.dim
+        self.lmp.numpy.extract_atom("x")[:self.n, :d] = frame.data[:, 1:1 + d]
+        self.lmp.numpy.extract_atom("v")[:self.n, :d] = frame.data[:, 4:4 + d]
+        with _working_directory(self.run_dir):
+            self.lmp.command(f"reset_timestep {frame.step}")
+            self.lmp.command(f"write_dump all custom {DUMP_PART} id x y z vx vy vz modify sort "
+                             "id format float %.17g append yes")
+        os.unlink(path)
+        return frame.step
+
+
+def complete_text_dump(run_dir, n_atoms: int, dim: int, dump_every: int,
+                       up_to: int | None = None) -> int:
+    """Convert the binary frames still waiting (those at steps up to ``up_to``, if given; later
+    ones are deleted) after cutting the text dump to the whole frames before the first of them;
+    returns the frames converted. The text dump keeps its ``.part`` name."""
+    steps = frame_steps(run_dir)
+    if up_to is not None:
+        for s in [s for s in steps if s > up_to]:
+            frame_path(run_dir, s).unlink()
+        steps = [s for s in steps if s <= up_to]
+    if not steps:
+        return 0
+    before = steps[0] // int(dump_every)  # frames 0, 1, ... before the first one waiting
+    run_dir = Path(run_dir)
+    if (run_dir / DUMP_FILE).exists():
+        os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
+    kept = finalize_dump(run_dir, n_atoms, keep_frames=before)  # cuts a half-written frame
+    if (run_dir / DUMP_FILE).exists():  # finalize_dump gave it its final name: not yet
+        os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
+    if kept != before:
+        raise DumpError(f"the text dump holds {kept} whole frames, but the binary frames waiting "
+                        f"start at frame {before}: frames are missing")
+    with TextDump(run_dir, dim) as text:
+        for s in steps:
+            text.append(frame_path(run_dir, s))
+    return len(steps)
+
+
+def clear_frames(run_dir) -> None:
+    """Remove the binary frames directory (and any frames left in it)."""
+    d = Path(run_dir) / FRAMES_DIR
+    if d.is_dir():
+        for f in d.iterdir():
+            f.unlink()
+        d.rmdir()

@@ -1,0 +1,94 @@
+"""The dump as binary frames made into the text dump beside the MD (issue 17, pyspam.dump_frames):
+the text dump's bytes are those LAMMPS writes itself, in every cell and dimension; frames the
+analysis process did not format are formatted by the pipeline; a run killed outright resumes
+bit for bit; a damaged frame is refused by name."""
+
+import json
+import signal
+import struct
+import subprocess
+import sys
+import time
+
+import pytest
+
+from helpers import assert_identical_runs, run_cli
+from pyspam.dump_frames import FRAMES_DIR, frame_steps, read_binary_frame
+from pyspam.errors import DumpError
+from pyspam.runs import expand
+from pyspam.scenes import FreeExpansion
+
+
+@pytest.mark.parametrize("scene", [
+    FreeExpansion(side=16, t_end=0.5, frames=9),
+    FreeExpansion(side=16, t_end=0.5, frames=5, cell="hex"),      # a triclinic box
+    FreeExpansion(dim=3, side=8, h=4.0, t_end=0.2, frames=3),
+], ids=["square", "hex", "3d"])
+def test_text_dump_formatted_beside_is_the_one_lammps_writes(tmp_path, scene):
+    beside = expand(scene, tmp_path / "beside")  # binary frames, formatted by the worker
+    direct = expand(scene, tmp_path / "direct", concurrent_analysis=False)  # LAMMPS's text dump
+    assert "frames/trajectory.*.bin" in (tmp_path / "beside" / "in.lammps").read_text()
+    assert "trajectory.lammpstrj.part" in (tmp_path / "direct" / "in.lammps").read_text()
+    assert_identical_runs(tmp_path / "beside", tmp_path / "direct")  # series and dump bytes
+    assert beside.attrs["analysis_beside_md"] and not direct.attrs["analysis_beside_md"]
+    assert not (tmp_path / "beside" / FRAMES_DIR).exists()  # every frame converted, then removed
+
+
+def _one_frame(tmp_path):
+    scene = FreeExpansion(side=12, t_end=0.25, frames=3)
+    run = tmp_path / "run"
+    from pyspam.lammps_engine import run_free_expansion
+    from pyspam.pair_spec import TableSpec
+
+    st = scene.initial_state()
+    run_free_expansion(run, st.x, st.v, st.box_lo, st.box_hi, pair=TableSpec(scene.kernel),
+                       dt=scene.dt, dump_every=scene.dump_every, frames=scene.frames,
+                       binary_frames=True)
+    assert frame_steps(run) == [0, scene.dump_every, 2 * scene.dump_every]
+    assert not (run / "trajectory.lammpstrj").exists()  # the caller's to finish
+    return scene, run / FRAMES_DIR / "trajectory.0.bin"
+
+
+def test_binary_frame_read_exactly_and_damage_refused(tmp_path):
+    scene, path = _one_frame(tmp_path)
+    frame = read_binary_frame(path)
+    st = scene.initial_state()
+    assert frame.step == 0 and frame.columns == ("id", "x", "y", "z", "vx", "vy", "vz")
+    assert (frame.data[:, 0] == range(1, scene.n + 1)).all()
+    assert (frame.data[:, 1:3] == st.x).all() and (frame.data[:, 4:6] == st.v).all()  # exact
+    data = path.read_bytes()
+    cut = tmp_path / "cut.bin"
+    cut.write_bytes(data[:len(data) // 2])
+    with pytest.raises(DumpError, match="cut short"):
+        read_binary_frame(cut)
+    other = tmp_path / "other.bin"
+    other.write_bytes(struct.pack("<q", -8) + b"DUMPATOM" + data[18:])
+    with pytest.raises(DumpError, match="not a LAMMPS dump custom binary"):
+        read_binary_frame(other)
+
+
+def test_killed_run_resumes_bit_for_bit(tmp_path):
+    """SIGKILL of the pipeline (a lost job): the analysis process ends with it, binary frames
+    and a text dump maybe cut mid-frame are left; resume formats the frames up to the checkpoint,
+    drops the later ones, and gives the uninterrupted run's results and dump bytes."""
+    args = ["--side", 40, "--t-end", 2.0, "--frames", 41, "--quiet"]
+    whole = tmp_path / "whole"
+    assert run_cli("expand", *args, "--out", whole).returncode == 0
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "pyspam.cli", "expand", *map(str, args),
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    t0 = time.time()
+    while time.time() - t0 < 120:
+        try:
+            if json.loads((out / "checkpoint.json").read_text())["frame"] >= 12:
+                break
+        except (OSError, ValueError, KeyError):
+            pass
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    assert not (out / "trajectory.lammpstrj").exists()  # the run never finished its dump
+    p = run_cli("expand", "--resume", out, "--quiet")
+    assert p.returncode == 0, p.stderr
+    assert_identical_runs(out, whole)
+    assert not (out / FRAMES_DIR).exists()
