@@ -17,6 +17,9 @@ pipeline as a user runs it.
 is measured against the code before it under the same load: each round is then pyspam, the
 other checkout, bare.
 
+pyspam's modules are compiled to bytecode first (``compileall``), as Python does on the first
+import unless ``PYTHONDONTWRITEBYTECODE`` is set, as it is on this machine.
+
 Usage::
 
     python benchmarks/overhead.py [--side 64] [--t-end T] [--pairs 3] [--large] [--json FILE]
@@ -29,6 +32,7 @@ process here).
 from __future__ import annotations
 
 import argparse
+import compileall
 import json
 import os
 import re
@@ -108,6 +112,14 @@ def main(argv=None) -> int:
     extra = (["--side", str(side)] if side else []) + \
         (["--t-end", repr(args.t_end)] if args.t_end is not None else []) + \
         shlex.split(args.pyspam_args)
+    # pyspam's bytecode compiled, as a Python writes it on the first import (this machine sets
+    # PYTHONDONTWRITEBYTECODE=1, which made every run compile pyspam's modules again: 0.04-0.07 s
+    # of imports; bare LAMMPS imports nothing of pyspam's)
+    import pyspam
+
+    for root in [Path(pyspam.__file__).parent] + ([Path(args.compare) / "pyspam"]
+                                                   if args.compare else []):
+        compileall.compile_dir(str(root), quiet=1)
     work = Path(args.keep or tempfile.mkdtemp(prefix="pyspam-overhead-"))
     work.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "1"))

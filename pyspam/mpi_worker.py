@@ -255,8 +255,9 @@ def run_mpi(run_dir, x, v, box_lo, box_hi, *, pair, nprocs: int, progress=None, 
     errors = sorted(run_dir.glob(ERROR_GLOB), key=lambda p: int(p.name.split(".")[1]))
     result = run_dir / RESULT_FILE
     if errors or rc != 0 or not result.exists():
-        if (run_dir / DUMP_PART).exists():  # an aborted job: keep its whole frames
-            finalize_dump(run_dir, len(x))
+        if (run_dir / DUMP_PART).exists() and not kwargs.get("binary_frames"):
+            finalize_dump(run_dir, len(x))  # an aborted job: keep its whole frames (binary
+            # frames: the caller's, once the analysis process that formats them has stopped)
         if errors:
             raise _rebuild(json.loads(errors[0].read_text()), stop)
         if stop is not None and stop.requested:

@@ -333,14 +333,21 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
     from .interrupt import StopRequest
 
     prepared = False
-    if analysis is not None:  # the state from the analysis process, while LAMMPS loads here
+    # the initial state: here if numpy is enough for it (0.02 s at the default N), else from
+    # the analysis process (numba's or scipy's sums: 0.4-0.6 s to load) while LAMMPS loads here
+    here = analysis is None or scene.state_in_numpy
+    if not here:
         analysis.request_state(scene)
-        versions()  # meanwhile: loads the LAMMPS library (once per process) and asks its version
-        existed = Path(out).is_dir() if out is not None else Path("runs").is_dir()
-        run_dir = Path(out) if resume else new_run_dir(out, force, f"expand-L{scene.side}")
-        if engine == "lammps" and not resume:  # and writes the pair table (0.13 s)
-            pair_spec(scene, pair, eam_points).prepare(run_dir)
-            prepared = True
+    if analysis is not None:
+        versions()  # loads the LAMMPS library (once per process) and asks its version
+    if here:  # a refused scene raises before anything is written
+        state = scene.initial_state()
+    existed = Path(out).is_dir() if out is not None else Path("runs").is_dir()
+    run_dir = Path(out) if resume else new_run_dir(out, force, f"expand-L{scene.side}")
+    if analysis is not None and engine == "lammps" and not resume:  # the pair table (0.13 s)
+        pair_spec(scene, pair, eam_points).prepare(run_dir)
+        prepared = True
+    if not here:
         state = analysis.state()
         if state is None:  # the worker could not: here, and so with the error, if any
             try:
@@ -352,11 +359,8 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
                     shutil.rmtree(run_dir if out is not None else Path("runs"),
                                   ignore_errors=True)
                 raise
-        if not analysis.alive():  # it could not even start: the analysis follows the MD
-            analysis = None
-    else:
-        state = scene.initial_state()
-        run_dir = Path(out) if resume else new_run_dir(out, force, f"expand-L{scene.side}")
+    if analysis is not None and not analysis.alive():  # it could not even start: the
+        analysis = None                                   # analysis follows the MD
     options = {"engine": engine, "integrator": integrator, "pair": pair, "reversal": reversal}
     if pair == "eam" and engine == "lammps":
         options.update(eam_points=int(eam_points), max_table_error=float(max_table_error))

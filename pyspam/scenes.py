@@ -429,6 +429,17 @@ class FreeExpansion(ReducedScene):
         v = self._exact_velocities(self.lattice())
         return self.initial_internal_energy() + 0.5 * self.m * float(np.sum(v * v))
 
+    @property
+    def state_in_numpy(self) -> bool:
+        """Whether :meth:`initial_state` needs numpy only (the slab and the ball; a 2D block in a
+        rectangular box up to :data:`pyspam.density_sum.NUMPY_MAX_N` particles, whose densities
+        :func:`pyspam.density_sum.lattice_density` gives with the compiled sums' bits); otherwise
+        it loads numba's sums (the hexagonal cell, larger blocks) or scipy's pairs (3D)."""
+        from .density_sum import NUMPY_MAX_N
+
+        return self.shape != "block" or (self.dim == 2 and not self.tilt
+                                          and self.n <= NUMPY_MAX_N)
+
     def initial_state(self) -> InitialState:
         """Lattice positions and random velocities with total SPAM energy exactly N * energy (the
         slab and the ball: their own velocities, :meth:`_exact_velocities`)."""
@@ -436,10 +447,15 @@ class FreeExpansion(ReducedScene):
         if self.shape != "block":
             return InitialState(x=x, v=self._exact_velocities(x), box_lo=self.box_lo,
                                 box_hi=self.box_hi)
-        from .fields import particle_fields  # numba's: imported where needed (issue 17)
+        if self.state_in_numpy:  # the compiled sums' bits without importing numba (issue 17)
+            from .density_sum import lattice_density
 
-        rho = particle_fields(x - self.box_lo, np.zeros_like(x), self.box_extent, self.kernel,
-                              self.m, self.tilt)["rho"]
+            rho = lattice_density(x - self.box_lo, self.box_extent, self.kernel, self.m)
+        else:
+            from .fields import particle_fields  # numba's: imported where needed
+
+            rho = particle_fields(x - self.box_lo, np.zeros_like(x), self.box_extent,
+                                  self.kernel, self.m, self.tilt)["rho"]
         e_internal = self.eos.internal_energy(rho, self.m)
         k_target = self.n * self.energy - e_internal
         if k_target <= 0.0:
