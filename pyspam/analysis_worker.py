@@ -18,8 +18,8 @@ The two processes talk through the worker's stdin and stdout (pickled tuples); t
 stderr goes to a temporary file whose last line a failure quotes. The worker runs in its own
 session and ignores SIGINT: a signal stops the MD, and the pipeline ends the worker. If the
 pipeline dies, the worker reads end-of-file and exits. Once it has handed over the
-initial state (:meth:`ConcurrentAnalysis.request_state`) it runs at a lower priority
-(:data:`NICE`), so that it takes a core only when LAMMPS leaves one idle.
+initial state (:meth:`ConcurrentAnalysis.request_state`) it runs under Linux's SCHED_IDLE
+policy (:func:`idle`), so that it takes a core only when LAMMPS leaves one idle.
 """
 
 from __future__ import annotations
@@ -309,6 +309,25 @@ class _Follower:
 NICE = 10
 
 
+def idle() -> None:
+    """Run this process only on a core nothing else wants: Linux's SCHED_IDLE policy (a task
+    that runs only when a core would otherwise idle, preempted as soon as another wants it), else
+    nice :data:`NICE`. At nice 10 the analysis still took about a tenth of a core the MD's
+    threads or ranks wanted; measured at N = 16384 to 1 tau with ``--threads 2``, the two gave
+    the same wall time within this machine's noise (18.98 s against 18.3-19.7 s), and a serial
+    run's analysis keeps its free core either way. The process's own MD ends before it, so the
+    analysis never waits longer than the MD."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        return
+    except (AttributeError, OSError):
+        pass
+    try:
+        os.nice(NICE)
+    except OSError:
+        pass
+
+
 def _warm_up_figure(plot_entropy) -> None:
     """Draw a throw-away figure of the same kind while the MD runs: matplotlib's first figure
     (fonts, mathtext, the Agg renderer) costs twice a later one, 0.36 s against 0.18 s here, and
@@ -344,10 +363,7 @@ def main() -> int:
             kind, params = pickle.load(inp)
     except EOFError:
         return 0
-    try:  # from here on nothing waits for this process: let LAMMPS have the cores it wants
-        os.nice(NICE)
-    except OSError:
-        pass
+    idle()  # from here on nothing waits for this process: let LAMMPS have the cores it wants
     # the imports, paid while LAMMPS runs
     from . import analysis  # noqa: F401  (MDAnalysis, the compiled sums)
     from .plots import plot_entropy

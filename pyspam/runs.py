@@ -284,7 +284,7 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     ``concurrent_analysis``: analyse each frame in a second process as soon as it is dumped
     (:mod:`pyspam.analysis_worker`; the same series bit for bit, and the results file and figure
     written there too) rather than after the MD; default (None) on. Even when LAMMPS's ranks or
-    threads take every core the worker (at nice 10) helps: ``--np 2`` and ``--threads 2`` runs
+    threads take every core the worker (on idle cycles only) helps: ``--np 2`` and ``--threads 2`` runs
     of N = 16384 to 1 tau took 17.9-19.7 s and 19.4-20.4 s with it against 19.9-20.1 s and
     21.2-21.4 s without (benchmarks/RESULTS.md).
 
@@ -310,7 +310,7 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         eam_measured = check_eam_table(scene, eam_points, max_table_error)
     if not resume:
         new_run_dir(out, force, f"expand-L{scene.side}", create=False)  # refuse early
-    if concurrent_analysis is None:  # always: at nice 10 it only takes what LAMMPS leaves
+    if concurrent_analysis is None:  # always: it only takes the cycles LAMMPS leaves
         concurrent_analysis = True
     with contextlib.ExitStack() as stack:
         analysis = None
