@@ -140,10 +140,14 @@ class ConcurrentAnalysis:
               dim: int) -> Path:
         """Write ``results.h5`` (:func:`pyspam.results.write_results`) and the figure
         (:func:`pyspam.plots.plot_entropy`) in the worker, whose imports are paid already."""
-        self._send(("write", {"path": str(path), "attrs": attrs, "series": series,
-                              "units": units, "plot_path": str(plot_path), "title": title,
+        # absolute paths: the worker may have been started in another working directory
+        # (start_early, then a library caller's chdir)
+        self._send(("write", {"path": str(Path(path).resolve()), "attrs": attrs,
+                              "series": series, "units": units,
+                              "plot_path": str(Path(plot_path).resolve()), "title": title,
                               "n": n, "dim": dim}))
-        return Path(self._reply())
+        self._reply()
+        return Path(path)
 
     def close(self) -> None:
         """End the worker (at once if it is still working)."""

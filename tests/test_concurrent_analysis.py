@@ -153,3 +153,15 @@ def test_the_early_worker_waits_for_the_run_and_a_refused_command_touches_nothin
     run = expand(FreeExpansion(side=12, t_end=0.25, frames=3), tmp_path / "run")
     assert analysis_worker._EARLY == [] and not early[0].alive()  # taken, used and ended
     assert run.attrs["analysis_beside_md"] and len(run.series["step"]) == 3
+
+
+def test_an_early_worker_serves_a_run_in_another_working_directory(tmp_path, monkeypatch):
+    """A library caller may change directory between a refused command (which leaves its early
+    worker idle) and the next run: that run's relative paths are its own directory's."""
+    from pyspam.cli import main
+
+    assert main(["expand", "--side", "-3", "--quiet"]) == 2
+    monkeypatch.chdir(tmp_path)
+    run = expand(FreeExpansion(side=12, t_end=0.25, frames=3), "rel")
+    assert run.results_file == Path("rel") / "results.h5"
+    assert (tmp_path / "rel" / "results.h5").exists() and (tmp_path / "rel" / "entropy.png").exists()
