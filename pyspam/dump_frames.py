@@ -201,9 +201,12 @@ def complete_text_dump(run_dir, n_atoms: int, dim: int, dump_every: int,
 
 
 def clear_frames(run_dir) -> None:
-    """Remove the binary frames directory (and any frames left in it)."""
+    """Remove the binary frames left in ``run_dir/frames``, and the directory once it is empty
+    (a file of any other name in it is not pyspam's: it stays, and so does the directory)."""
     d = Path(run_dir) / FRAMES_DIR
-    if d.is_dir():
-        for f in d.iterdir():
-            f.unlink()
+    for s in frame_steps(run_dir):
+        frame_path(run_dir, s).unlink()
+    try:
         d.rmdir()
+    except OSError:  # absent, or holding what is not a frame
+        pass

@@ -92,3 +92,18 @@ def test_killed_run_resumes_bit_for_bit(tmp_path):
     assert p.returncode == 0, p.stderr
     assert_identical_runs(out, whole)
     assert not (out / FRAMES_DIR).exists()
+
+
+def test_force_clears_old_frames_only(tmp_path):
+    """--force over a run directory removes an old run's binary frames, not other files."""
+    from pyspam.dump_frames import clear_frames, frame_path
+
+    (tmp_path / FRAMES_DIR).mkdir()
+    frame_path(tmp_path, 128).write_bytes(b"old")
+    mine = tmp_path / FRAMES_DIR / "notes.txt"
+    mine.write_text("a user's file")
+    clear_frames(tmp_path)
+    assert frame_steps(tmp_path) == [] and mine.read_text() == "a user's file"
+    mine.unlink()
+    clear_frames(tmp_path)
+    assert not (tmp_path / FRAMES_DIR).exists()
