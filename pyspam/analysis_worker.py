@@ -50,7 +50,29 @@ def _worker_env() -> dict:
     root = str(Path(pyspam.__file__).resolve().parent.parent)  # this very pyspam, importable
     env["PYTHONPATH"] = os.pathsep.join([root] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH")
                                                   else []))
+    env[PARENT_ENV] = str(os.getpid())
     return env
+
+
+PARENT_ENV = "PYSPAM_ANALYSIS_PARENT"
+
+
+def _die_with_parent() -> None:
+    """Have the kernel end this process the moment the pipeline's process ends (Linux's
+    PR_SET_PDEATHSIG), however it ends. A worker outliving a killed pipeline went on formatting
+    the frames it had been told of while ``pyspam expand --resume`` formatted the same ones (seen
+    in CI: the resume failed on a frame file the orphan had just converted and deleted). Killed
+    mid-frame, it leaves a half-written text frame and that frame's binary file, which the
+    resume's :func:`pyspam.dump_frames.complete_text_dump` cuts and formats again."""
+    parent = os.environ.get(PARENT_ENV)
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        pass
+    if parent is not None and os.getppid() != int(parent):  # it ended before the prctl
+        os._exit(0)
 
 
 class ConcurrentAnalysis:
@@ -348,6 +370,7 @@ def _warm_up_figure(plot_entropy) -> None:
 
 
 def main() -> int:
+    _die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the pipeline decides when this ends
     inp, out = sys.stdin.buffer, sys.stdout.buffer
     sys.stdout = sys.stderr  # nothing but replies on the pipe

@@ -165,3 +165,36 @@ def test_an_early_worker_serves_a_run_in_another_working_directory(tmp_path, mon
     run = expand(FreeExpansion(side=12, t_end=0.25, frames=3), "rel")
     assert run.results_file == Path("rel") / "results.h5"
     assert (tmp_path / "rel" / "results.h5").exists() and (tmp_path / "rel" / "entropy.png").exists()
+
+
+def test_a_busy_worker_dies_with_its_pipeline(tmp_path):
+    """SIGKILL of the pipeline ends its analysis process at once, busy or not (PR_SET_PDEATHSIG):
+    an orphan would go on formatting frames while a resume formats the same ones."""
+    code = (
+        "import sys, time\n"
+        "from pyspam.analysis_worker import ConcurrentAnalysis\n"
+        "from pyspam.scenes import FreeExpansion\n"
+        "w = ConcurrentAnalysis()\n"
+        "w.request_state(FreeExpansion(dim=3, side=40, h=4.0))  # seconds of pair sums there\n"
+        "print(w._proc.pid, flush=True)\n"
+        "time.sleep(60)\n")
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    pid = int(parent.stdout.readline())
+    time.sleep(1.0)  # the worker is computing the state
+    parent.send_signal(signal.SIGKILL)
+    parent.wait(timeout=30)
+    t0 = time.time()
+    while time.time() - t0 < 1.0:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return
+        try:
+            with open(f"/proc/{pid}/stat") as fh:  # a zombie awaiting init's reaping
+                if fh.read().split()[2] == "Z":
+                    return
+        except FileNotFoundError:  # reaped meanwhile
+            return
+        time.sleep(0.02)
+    os.kill(pid, signal.SIGKILL)
+    raise AssertionError("the analysis process outlived its pipeline")

@@ -88,6 +88,11 @@ def test_killed_run_resumes_bit_for_bit(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=60)
     assert not (out / "trajectory.lammpstrj").exists()  # the run never finished its dump
+    # the analysis process died with the pipeline: nothing formats frames behind resume's back
+    left, part = frame_steps(out), out / "trajectory.lammpstrj.part"
+    size = part.stat().st_size if part.exists() else 0
+    time.sleep(1.0)
+    assert frame_steps(out) == left and (part.stat().st_size if part.exists() else 0) == size
     p = run_cli("expand", "--resume", out, "--quiet")
     assert p.returncode == 0, p.stderr
     assert_identical_runs(out, whole)
