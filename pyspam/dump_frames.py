@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import DumpError
-from .lammps_session import (DATA_FILE, DUMP_FILE, DUMP_PART, _working_directory,
-                             fill_template, finalize_dump, load_lammps)
+from .lammps_session import (DATA_FILE, DUMP_PART, _working_directory, fill_template,
+                             load_lammps, reopen_dump)
 
 FRAMES_DIR = "frames"
 #: the columns of the dump, in the order the analysis reads them
@@ -185,12 +185,7 @@ def complete_text_dump(run_dir, n_atoms: int, dim: int, dump_every: int,
     if not steps:
         return 0
     before = steps[0] // int(dump_every)  # frames 0, 1, ... before the first one waiting
-    run_dir = Path(run_dir)
-    if (run_dir / DUMP_FILE).exists():
-        os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
-    kept = finalize_dump(run_dir, n_atoms, keep_frames=before)  # cuts a half-written frame
-    if (run_dir / DUMP_FILE).exists():  # finalize_dump gave it its final name: not yet
-        os.replace(run_dir / DUMP_FILE, run_dir / DUMP_PART)
+    kept = reopen_dump(run_dir, n_atoms, before)  # cuts a half-written frame, keeps .part
     if kept != before:
         raise DumpError(f"the text dump holds {kept} whole frames, but the binary frames waiting "
                         f"start at frame {before}: frames are missing")
