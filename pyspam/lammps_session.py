@@ -390,7 +390,7 @@ def finalize_dump(run_dir, n_atoms: int, keep_frames: int | None = None) -> int:
     with open(part, "rb+") as fh:
         offset, lines = 0, 0
         kept = 0
-        for line in fh:
+        for line in fh if keep_frames != 0 else ():  # (the loop would keep one frame of 0)
             lines += 1
             offset += len(line)
             if lines % per_frame == 0:

@@ -112,3 +112,23 @@ def test_force_clears_old_frames_only(tmp_path):
     mine.unlink()
     clear_frames(tmp_path)
     assert not (tmp_path / FRAMES_DIR).exists()
+
+
+def test_text_dump_cut_to_no_frame(tmp_path):
+    """A worker killed after writing frame 0's text but before deleting its binary file: the
+    text dump is cut to zero frames (finalize_dump kept one frame when asked for none) and frame
+    0 is formatted again, once."""
+    from pyspam.dump_frames import complete_text_dump
+    from pyspam.lammps_session import DUMP_PART, reopen_dump
+
+    scene, path = _one_frame(tmp_path)
+    run = path.parent.parent
+    frame0 = path.read_bytes()
+    complete_text_dump(run, scene.n, 2, scene.dump_every)  # all three frames into the text
+    whole = (run / DUMP_PART).read_bytes()
+    assert reopen_dump(run, scene.n, 0) == 0 and (run / DUMP_PART).read_bytes() == b""
+    (run / DUMP_PART).write_bytes(whole)
+    (run / FRAMES_DIR / "trajectory.0.bin").write_bytes(frame0)  # its binary, not yet deleted
+    assert complete_text_dump(run, scene.n, 2, scene.dump_every) == 1
+    first = b"".join(whole.splitlines(keepends=True)[:scene.n + 9])
+    assert (run / DUMP_PART).read_bytes() == first  # frame 0, whole and once
