@@ -38,6 +38,25 @@ def wrap_function(mod, name: str) -> None:
     setattr(mod, name, g)
 
 
+TOTALS: dict[str, list] = {}
+
+
+def total_function(owner, name: str, key=None) -> None:
+    """Add every call's time of ``owner.name`` to :data:`TOTALS` (under ``key(args)`` if given)."""
+    f = getattr(owner, name)
+
+    def g(*a, **k):
+        tic = time.perf_counter()
+        try:
+            return f(*a, **k)
+        finally:
+            cell = TOTALS.setdefault(key(a) if key else name, [0, 0.0])
+            cell[0] += 1
+            cell[1] += time.perf_counter() - tic
+
+    setattr(owner, name, g)
+
+
 def main(argv=None) -> int:
     import pyspam.cli as cli
     from pyspam.analysis_worker import start_early
@@ -58,6 +77,17 @@ def main(argv=None) -> int:
                       (ConcurrentAnalysis, "state"), (ConcurrentAnalysis, "series"),
                       (ConcurrentAnalysis, "write")):
         wrap_function(cls, name)
+    import pyspam.lammps_engine as engine
+    import pyspam.lammps_session as session
+
+    # LAMMPS commands by their first word (run, write_restart, pair_write, ...) and the
+    # chunks' own Python work, summed over the run
+    total_function(session.LammpsSession, "command", key=lambda a: (a[1].split() or ["(blank)"])[0])
+    for name in ("atoms_by_id", "thermo"):
+        total_function(session.LammpsSession, name)
+    for name in ("write_json_atomic", "write_npz_atomic"):
+        total_function(engine, name)
+    total_function(ConcurrentAnalysis, "frames_ready")
     out = tempfile.mkdtemp(prefix="pyspam-timeline-")
     argv = sys.argv[1:] if argv is None else argv
     rc = cli.main(["expand", "--quiet", "--out", out, "--force", *argv])
@@ -67,6 +97,9 @@ def main(argv=None) -> int:
     for name, t in MARKS:
         print(f"{t:8.3f} s (+{t - prev:6.3f}) {name}", file=sys.stderr)
         prev = t
+    print("\ncalls summed over the run (count, seconds):", file=sys.stderr)
+    for name, (count, t) in sorted(TOTALS.items(), key=lambda kv: -kv[1][1]):
+        print(f"{t:8.3f} s  {count:5d}  {name}", file=sys.stderr)
     return rc
 
 
