@@ -354,19 +354,41 @@ def idle() -> None:
         pass
 
 
-def _warm_up_figure(plot_entropy) -> None:
-    """Draw a throw-away figure of the same kind while the MD runs: matplotlib's first figure
-    (fonts, mathtext, the Agg renderer) costs twice a later one, 0.36 s against 0.18 s here, and
-    the real one is drawn after the MD, when the run waits for it."""
+def _prepared_figure(follower):
+    """The run's figure (:class:`pyspam.plots.EntropyFigure`), built and drawn once on stand-in
+    data while the MD runs: the draw after the MD, which the run waits for, then finds the
+    renderer's caches (fonts, the labels' mathtext, text sizes) warm: 0.05-0.1 s against
+    0.2-0.3 s fresh here (``benchmarks/RESULTS.md``). None if it cannot be built (the real
+    figure is then drawn fresh, and reports its own errors)."""
     import numpy as np
 
-    t = np.linspace(0.0, 2.0, 3)
-    dummy = {k: t for k in ("t_over_tau", "S_lab", "S_lag", "S_grid")}
-    with tempfile.TemporaryDirectory(prefix="pyspam-figure-") as tmp:
-        try:
-            plot_entropy(dummy, Path(tmp) / "warm-up.png", "warm-up", n=1, dim=2)
-        except Exception:  # only a warm-up: the real figure reports its own errors
-            pass
+    from .plots import EntropyFigure
+    from .series import entropies_defined
+
+    p = follower.p
+    try:
+        dim = int(p["kernel"].dim)
+        entropies = entropies_defined(follower.eos, dim)
+        figure = EntropyFigure(entropies, p["grid"] is not None, dim)
+        t = np.linspace(0.0, 2.0, 41)  # the default run's range, so that tick labels repeat
+        s = np.linspace(-0.5, 0.6, 41) if entropies else np.full(41, np.nan)
+        stand_in = {"t_over_tau": t, "S_lab": s, "S_lag": s, "S_grid": s if p["grid"] is not None
+                    else np.full(41, np.nan), "E_internal": t, "K_lab": t, "K_comoving": t}
+        with tempfile.TemporaryDirectory(prefix="pyspam-figure-") as tmp:
+            figure.draw(stand_in, Path(tmp) / "warm-up.png", "warm-up")
+        return figure
+    except Exception:  # only a preparation
+        return None
+
+
+def _draw(figure, series, path, title, n, dim):
+    """The run's figure: ``figure`` (:func:`_prepared_figure`) if it draws this kind of series,
+    else a fresh one."""
+    from .plots import EntropyFigure, plot_entropy
+
+    if figure is not None and EntropyFigure.kind_of(series, dim) == figure.kind:
+        return figure.draw(series, path, title, n=n)
+    return plot_entropy(series, path, title, n=n, dim=dim)
 
 
 def main() -> int:
@@ -393,11 +415,10 @@ def main() -> int:
     idle()  # from here on nothing waits for this process: let LAMMPS have the cores it wants
     # the imports, paid while LAMMPS runs
     from . import analysis  # noqa: F401  (MDAnalysis, the compiled sums)
-    from .plots import plot_entropy
     from .results import write_results
 
     follower = _Follower(params)
-    _warm_up_figure(plot_entropy)
+    figure = _prepared_figure(follower)
 
     while True:
         try:
@@ -416,8 +437,8 @@ def main() -> int:
             try:
                 path = write_results(arg["path"], arg["attrs"], arg["series"], force=True,
                                      units=arg["units"])
-                plot_entropy(arg["series"], arg["plot_path"], arg["title"], n=arg["n"],
-                             dim=arg["dim"])
+                _draw(figure, arg["series"], arg["plot_path"], arg["title"], arg["n"],
+                      arg["dim"])
                 reply(("written", str(path)))
             except Exception as exc:
                 reply(("error", f"writing the results: {type(exc).__name__}: "

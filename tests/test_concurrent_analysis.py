@@ -37,6 +37,9 @@ def test_beside_equals_after_and_analyze(tmp_path, engine):
     attrs, series = read_results(tmp_path / "beside" / "results.h5")
     _same(series, read_results(tmp_path / "after" / "results.h5")[1])
     assert attrs["complete"] == 1 and (tmp_path / "beside" / "entropy.png").stat().st_size
+    # the worker's figure, prepared while the MD ran, is the one drawn fresh after it
+    assert ((tmp_path / "beside" / "entropy.png").read_bytes()
+            == (tmp_path / "after" / "entropy.png").read_bytes())
     p = run_cli("analyze", tmp_path / "beside" / "trajectory.lammpstrj", "--h", 6, "--dt", 0.05,
                 "--tau", scene.tau, "--out", tmp_path / "again.h5", "--quiet")
     assert p.returncode == 0, p.stderr
