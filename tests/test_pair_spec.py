@@ -29,6 +29,23 @@ def test_file_layout(tmp_path):
     assert rows[0, 1] > 0 and rows[-1, 1] == 6.0 and rows[-1, 2] == 0.0
 
 
+def test_file_rows_are_savetxt_at_full_precision(tmp_path):
+    """The rows are np.savetxt's at %.17g (what runs before the faster writer had), and read
+    back to the very doubles of the exact potential."""
+    import io
+
+    spec = TableSpec(Lucy(2.5, dim=3), m=0.3, D=1.7, n=777)
+    spec.write(tmp_path / "t.table")
+    r, e, f = spec.r, spec.energy(spec.r), spec.force(spec.r)
+    want = io.StringIO()
+    np.savetxt(want, np.column_stack([np.arange(1, spec.n + 1), r, e, f]),
+               fmt=["%d", "%.17g", "%.17g", "%.17g"])
+    body = (tmp_path / "t.table").read_text().split("\n\n", 2)[2]
+    assert body == want.getvalue()
+    rows = np.loadtxt(tmp_path / "t.table", skiprows=5)
+    assert np.array_equal(rows[:, 1:], np.column_stack([r, e, f]))
+
+
 def test_default_table_error_bound(tmp_path):
     """The default table (linear, 20000 points in r^2) is within 2e-4 of F_max in force and 1e-6 of
     phi(0) in energy everywhere in (r_inner, h): the bound the runs report."""
