@@ -111,17 +111,21 @@ class ConcurrentAnalysis:
         return self._proc.poll() is None
 
     def start(self, dump, final, *, dt: float, kernel, m: float, eos, grid, tau,
-              convert: dict | None = None) -> None:
+              convert: dict | None = None, table=None) -> None:
         """What to analyse (the worker has been importing meanwhile). ``convert``: the frames
         come as binary files for the worker to append to the text dump first
         (:mod:`pyspam.dump_frames`), ``{"run_dir": ..., "dim": ..., "text_frames": frames
-        already in the text dump}``."""
+        already in the text dump}``. ``table``: ``{"spec": a TableSpec, "run_dir": where its
+        file is written already}``, to check there while the MD runs
+        (:meth:`~pyspam.pair_spec.TableSpec.check`; :meth:`table_error` gives the result)."""
         if convert is not None:
             convert = {**convert, "run_dir": str(Path(convert["run_dir"]).resolve())}
+        if table is not None:
+            table = {**table, "run_dir": str(Path(table["run_dir"]).resolve())}
         self._send(("start", {"dump": str(Path(dump).resolve()),
                               "final": str(Path(final).resolve()), "dt": dt, "kernel": kernel,
                               "m": m, "eos": eos, "grid": grid, "tau": tau,
-                              "convert": convert}))
+                              "convert": convert, "table": table}))
 
     # --- messages ----------------------------------------------------------------------------
     def _send(self, msg) -> None:
@@ -156,7 +160,15 @@ class ConcurrentAnalysis:
         """The series of the dump's first ``frames`` frames (:data:`pyspam.series.SERIES`)."""
         self.frames_ready(frames)
         self._send(("finish", int(frames)))
-        return self._reply()
+        reply = self._reply()
+        self._table_error = reply["table_error"]
+        return reply["series"]
+
+    def table_error(self) -> dict | None:
+        """After :meth:`series`: the table's error measured by the worker (the
+        :meth:`~pyspam.pair_spec.TableSpec.measured_error` dict), or None if it was not asked
+        to check one or could not (the pipeline then checks it itself)."""
+        return getattr(self, "_table_error", None)
 
     def write(self, path, attrs: dict, series: dict, units, plot_path, title: str, n: int,
               dim: int) -> Path:
@@ -418,6 +430,12 @@ def main() -> int:
     from .results import write_results
 
     follower = _Follower(params)
+    table_error = None
+    if params.get("table") is not None:  # the run's table check, beside its MD
+        try:
+            table_error = params["table"]["spec"].check(params["table"]["run_dir"])
+        except Exception:  # the pipeline checks it itself, and meets the error there
+            table_error = None
     figure = _prepared_figure(follower)
 
     while True:
@@ -432,7 +450,7 @@ def main() -> int:
             if follower.error is not None:
                 reply(("error", follower.error, len(follower.rows)))
             else:
-                reply(("series", follower.series()))
+                reply(("series", {"series": follower.series(), "table_error": table_error}))
         elif kind == "write":
             try:
                 path = write_results(arg["path"], arg["attrs"], arg["series"], force=True,

@@ -179,7 +179,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
                        v_max: float | None = None, resume: bool = False,
                        stop=None, tilt: float = 0.0, threads: int = 1,
                        balance: str = "none", pair_prepared: bool = False,
-                       binary_frames: bool = False) -> LammpsRecord:
+                       binary_frames: bool = False, check_table: bool = True) -> LammpsRecord:
     """Run the Lucy MD with velocity Verlet and dump ``frames`` frames, ``dump_every`` steps apart.
 
     Each frame interval is one LAMMPS ``run`` (with its set-up), followed by a checkpoint (a
@@ -238,6 +238,10 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
         analysis process to make into the text dump, which then keeps its ``.part`` name here
         (the caller finishes it); otherwise LAMMPS writes the text dump itself and this function
         gives it its final name.
+    check_table : bool
+        Check a pair table (``pair_write``, :meth:`~pyspam.pair_spec.TableSpec.measured_error`)
+        in this run's set-up; false: it is checked elsewhere (the concurrent analysis,
+        :meth:`~pyspam.pair_spec.TableSpec.check`) and the record's ``table_error`` is empty.
 
     Serially (one rank, one thread) the commands are exactly those of a run without these options.
     """
@@ -270,13 +274,13 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
             pair.prepare(run_dir)
         lines = (["# --- resumed from the checkpoint at step %d ---" % ckpt["checkpoint_step"]]
                  + fill_template("resume", {"restart_file": ckpt["restart_file"]})
-                 + fill_template(pair.template, pair.template_values()))
+                 + pair.commands(check_table))
     else:
         first, ckpt = 0, None
         rec = {k: [] for k in ("step", "pe", "ke", "press")}
         wall_md = 0.0
         lines = (setup_commands(run_dir, x, v, box_lo, box_hi, pair, tilt,
-                                prepared=pair_prepared) if rank0 else [])
+                                prepared=pair_prepared, check=check_table) if rank0 else [])
         if rank0:
             clear_frames(run_dir)  # an old run's (--force)
     if rank0 and binary_frames:
@@ -303,7 +307,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
             if ckpt is not None and ckpt.get("positions_file"):
                 with np.load(run_dir / ckpt["positions_file"]) as z:
                     s.set_positions(z["x"])
-            terr = pair.measured_error(run_dir) if rank0 else {}
+            terr = pair.measured_error(run_dir) if rank0 and check_table else {}
             frame_actions = _FrameActions(
                 s, run_dir, rec, pair=pair, e0=ckpt["e0"] if ckpt else None, e_self=e_self,
                 m=pair.m,

@@ -364,18 +364,19 @@ def check_close_pairs(x, box_lo, box_hi, pair, tilt: float = 0.0) -> None:
 
 
 def setup_commands(run_dir, x, v, box_lo, box_hi, pair,
-                   tilt: float = 0.0, prepared: bool = False) -> list[str]:
+                   tilt: float = 0.0, prepared: bool = False, check: bool = True) -> list[str]:
     """Write the data file (and the pair table, unless ``prepared``: ``pair.prepare(run_dir)``
     was called already) into ``run_dir``; return the commands that define the system and its
-    pair potential (``system.in`` then the pair's template). A state with pairs LAMMPS cannot
-    evaluate is refused first (:func:`check_close_pairs`)."""
+    pair potential (``system.in`` then the pair's commands, with a pair table's check unless
+    ``check`` is false). A state with pairs LAMMPS cannot evaluate is refused first
+    (:func:`check_close_pairs`)."""
     check_close_pairs(x, box_lo, box_hi, pair, tilt)
     Path(run_dir).mkdir(parents=True, exist_ok=True)
     write_data_file(Path(run_dir) / DATA_FILE, x, v, box_lo, box_hi, tilt)
     if not prepared:
         pair.prepare(run_dir)
     return (fill_template("system", {"data_file": DATA_FILE, "m": pair.m, "dim": np.shape(x)[1]})
-            + fill_template(pair.template, pair.template_values()))
+            + pair.commands(check))
 
 
 def finalize_dump(run_dir, n_atoms: int, keep_frames: int | None = None) -> int:

@@ -110,10 +110,22 @@ class TableSpec:
 
     def template_values(self) -> dict:
         """Values for ``lammps_inputs/pair_table.in``."""
-        h = self.kernel.h
-        return {"table_style": self.style, "table_n": self.n, "table_file": TABLE_FILE, "h": h,
-                "check_n": 2 * self.n, "check_lo": self.r_inner, "check_hi": h * (1.0 - 1e-9),
-                "check_file": TABLE_CHECK_FILE}
+        return {"table_style": self.style, "table_n": self.n, "table_file": TABLE_FILE,
+                "h": self.kernel.h}
+
+    def check_values(self) -> dict:
+        """Values for ``lammps_inputs/table_check.in``: ``pair_write`` at twice the table's
+        points, from its inner point to just inside h."""
+        return {"check_n": 2 * self.n, "check_lo": self.r_inner,
+                "check_hi": self.kernel.h * (1.0 - 1e-9), "check_file": TABLE_CHECK_FILE}
+
+    def commands(self, check: bool = True) -> list[str]:
+        """The pair's LAMMPS commands, with the table's check (``pair_write``, read by
+        :meth:`measured_error`) unless ``check`` is false (:meth:`check` then measures it)."""
+        from .lammps_session import fill_template
+
+        lines = fill_template(self.template, self.template_values())
+        return lines + fill_template("table_check", self.check_values()) if check else lines
 
     def prepare(self, run_dir) -> None:
         """Write the table file into ``run_dir`` (and clear an old check: pair_write appends)."""
@@ -123,6 +135,30 @@ class TableSpec:
     def measured_error(self, run_dir) -> dict:
         """The table's error, from the ``pair_write`` output LAMMPS wrote in ``run_dir``."""
         return table_error(self, Path(run_dir) / TABLE_CHECK_FILE)
+
+    def check(self, run_dir) -> dict:
+        """The table's check on ``run_dir``'s table file in a LAMMPS instance of its own, in an
+        empty box (``table_check_box.in``): the numbers of the run's own ``pair_write``, which
+        the concurrent analysis measures so while the MD runs (0.11 s of the default run's
+        set-up here, ``pair_write`` alone); returns :meth:`measured_error`."""
+        from .lammps_session import _working_directory, fill_template, load_lammps
+
+        run_dir = Path(run_dir).resolve()
+        dim = self.kernel.dim
+        side = 2.0 * self.kernel.h + 1.0
+        box = fill_template("table_check_box", {
+            "dim": dim, "side": side, "zlo": 0.0 if dim == 3 else -0.5,
+            "zhi": side if dim == 3 else 0.5, "m": self.m})
+        (run_dir / TABLE_CHECK_FILE).unlink(missing_ok=True)  # pair_write appends
+        lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+        try:
+            with _working_directory(run_dir):  # LAMMPS sees pyspam's constant file names only
+                for line in box + self.commands(check=True):
+                    if line.strip() and not line.lstrip().startswith("#"):
+                        lmp.command(line)
+        finally:
+            lmp.close()
+        return self.measured_error(run_dir)
 
     def write(self, path) -> None:
         """Write the table file (section :data:`KEYWORD`) at full precision."""
@@ -158,6 +194,12 @@ class LeptonSpec:
 
     def template_values(self) -> dict:
         return {"h": self.kernel.h, "amplitude": self.m * self.D**2 * self.kernel.w0}
+
+    def commands(self, check: bool = True) -> list[str]:
+        """The pair's LAMMPS commands (exact: nothing to check)."""
+        from .lammps_session import fill_template
+
+        return fill_template(self.template, self.template_values())
 
     def prepare(self, run_dir) -> None:
         pass
@@ -282,6 +324,13 @@ class EamSpec:
 
     def template_values(self) -> dict:
         return {"eam_file": EAM_FILE, "element": EAM_ELEMENT, "pe_limit": self.pe_limit}
+
+    def commands(self, check: bool = True) -> list[str]:
+        """The pair's LAMMPS commands and its density guard (its table is checked before the
+        run, :meth:`check`)."""
+        from .lammps_session import fill_template
+
+        return fill_template(self.template, self.template_values())
 
     def tripped(self, lmp) -> str | None:
         """The density guard's verdict after a run that stopped early (or None)."""

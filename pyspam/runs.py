@@ -25,7 +25,7 @@ from .results import write_json_atomic, write_npz_atomic, write_results
 from .scenes import FreeExpansion, check_int
 from .series import SERIES, entropies_defined
 from .stability import ENERGY_THRESHOLD
-from .pair_spec import EAM_CHECK_FILE, EAM_POINTS
+from .pair_spec import EAM_CHECK_FILE, EAM_POINTS, TableSpec
 from .run_options import (MAX_TABLE_ERROR, NEIGHBOUR_SKIN, check_eam_table,
                           check_engine, check_numpy_hex, check_parallel, pair_spec)
 from .space import Box
@@ -119,12 +119,15 @@ class EngineRecord:
 def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress, *,
                resume: bool = False, stop=None, nprocs: int = 1, threads: int = 1,
                balance: str = "none", eam_points: int = EAM_POINTS,
-               pair_prepared: bool = False, binary_frames: bool = False) -> EngineRecord:
+               pair_prepared: bool = False, binary_frames: bool = False,
+               check_table: bool = True) -> EngineRecord:
     """The LAMMPS engine, in-process (``nprocs`` 1, ``threads`` OpenMP threads) or over
     ``nprocs`` MPI ranks (:func:`pyspam.mpi_worker.run_mpi`, the same call on every rank);
     ``pair_prepared``: the pair's files are in ``run_dir`` already; ``binary_frames``: the frames
     are dumped as binary files for the analysis process to make into the text dump
-    (:mod:`pyspam.dump_frames`; the caller then finishes the dump, :func:`finish_text_dump`)."""
+    (:mod:`pyspam.dump_frames`; the caller then finishes the dump, :func:`finish_text_dump`);
+    ``check_table``: false if a pair table is checked elsewhere (the concurrent analysis), and
+    its error is then added to the record's ``info`` by the caller."""
     spec = pair_spec(scene, pair, eam_points)
     if pair == "table":
         extra = {"table_style": spec.style, "table_n": spec.n, "table_r_inner": spec.r_inner}
@@ -135,7 +138,7 @@ def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress, 
     kwargs = dict(dt=scene.dt, dump_every=scene.dump_every, frames=scene.frames,
                   skin=NEIGHBOUR_SKIN, resume=resume, tilt=float(state.tilt), threads=threads,
                   balance=balance, pair_prepared=bool(pair_prepared),
-                  binary_frames=bool(binary_frames))
+                  binary_frames=bool(binary_frames), check_table=bool(check_table))
     if nprocs > 1:
         from .mpi_worker import run_mpi
 
@@ -333,6 +336,7 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
     from .interrupt import StopRequest
 
     prepared = False
+    table = None  # a pair table the analysis process checks beside the MD
     # the initial state: here if numpy is enough for it (0.02 s at the default N), else from
     # the analysis process (numba's or scipy's sums: 0.4-0.6 s to load) while LAMMPS loads here
     here = analysis is None or scene.state_in_numpy
@@ -344,9 +348,12 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
         state = scene.initial_state()
     existed = Path(out).is_dir() if out is not None else Path("runs").is_dir()
     run_dir = Path(out) if resume else new_run_dir(out, force, f"expand-L{scene.side}")
-    if analysis is not None and engine == "lammps" and not resume:  # the pair table (0.13 s)
-        pair_spec(scene, pair, eam_points).prepare(run_dir)
+    if analysis is not None and engine == "lammps" and not resume:  # the pair table (0.07 s)
+        spec = pair_spec(scene, pair, eam_points)
+        spec.prepare(run_dir)
         prepared = True
+        if isinstance(spec, TableSpec):  # and its check (pair_write, 0.11 s) beside the MD
+            table = spec
     if not here:
         state = analysis.state()
         if state is None:  # the worker could not: here, and so with the error, if any
@@ -382,9 +389,12 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
             text_frames = (json.loads((run_dir / CHECKPOINT_FILE).read_text())["frame"] + 1
                            if resume else 0)
             convert = {"run_dir": run_dir, "dim": scene.dim, "text_frames": text_frames}
+        if not binary:
+            table = None
         analysis.start(run_dir / DUMP_PART, run_dir / DUMP_FILE, dt=scene.dt,
                        kernel=scene.kernel, m=scene.m, eos=scene.eos, grid=scene.grid,
-                       tau=scene.tau, convert=convert)
+                       tau=scene.tau, convert=convert,
+                       table=None if table is None else {"spec": table, "run_dir": run_dir})
     try:
         with (progress_bar(verbose, scene.frames, f"{engine} MD (frames)", "frame") as bar,
               StopRequest() as stop):
@@ -398,7 +408,7 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
                 md = run_lammps(scene, run_dir, state, pair, progress, resume=resume, stop=stop,
                                 nprocs=nprocs, threads=threads, balance=balance,
                                 eam_points=eam_points, pair_prepared=prepared,
-                                binary_frames=binary)
+                                binary_frames=binary, check_table=table is None)
             else:
                 md = run_numpy(scene, run_dir, state, integrator, progress, resume=resume,
                                stop=stop)
@@ -451,6 +461,8 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
                 f"{redo}") from None
         if binary:
             finish_text_dump(run_dir, scene)
+        if table is not None:  # checked beside the MD, or here if the worker could not
+            md.info.update(analysis.table_error() or table.check(run_dir))
     else:
         from .analysis import analyze_universe, open_dump
 

@@ -234,7 +234,7 @@ def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, p
         pair.prepare(run_dir)
         lines = ([f"# --- resumed from the checkpoint at step {int(ckpt['step'])} ---"]
                  + fill_template("resume", {"restart_file": ckpt["restart_file"]})
-                 + fill_template(pair.template, pair.template_values())
+                 + pair.commands()
                  + fill_template("shear", values))
         ck_step, ck_e, ck_pxy = ckpt["ck_step"], ckpt["ck_e"], ckpt["ck_pxy"]
         wall_md, done = float(ckpt["wall_md"]), int(ckpt["step"])

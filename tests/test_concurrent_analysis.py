@@ -15,6 +15,7 @@ import pytest
 
 from helpers import assert_identical_runs, run_cli
 from pyspam.analysis_worker import AnalysisFailed, ConcurrentAnalysis
+from pyspam.pair_spec import TableSpec
 from pyspam.results import read_results
 from pyspam.runs import expand
 from pyspam.scenes import FreeExpansion
@@ -37,6 +38,12 @@ def test_beside_equals_after_and_analyze(tmp_path, engine):
     attrs, series = read_results(tmp_path / "beside" / "results.h5")
     _same(series, read_results(tmp_path / "after" / "results.h5")[1])
     assert attrs["complete"] == 1 and (tmp_path / "beside" / "entropy.png").stat().st_size
+    after_attrs = read_results(tmp_path / "after" / "results.h5")[0]
+    if engine == "lammps":  # the table checked beside the MD, as the run checks it itself
+        assert "\npair_write" not in (tmp_path / "beside" / "in.lammps").read_text()
+        assert "\npair_write" in (tmp_path / "after" / "in.lammps").read_text()
+        table = [k for k in after_attrs if k.startswith("table_")]
+        assert len(table) >= 5 and all(attrs[k] == after_attrs[k] for k in table)
     # the worker's figure, prepared while the MD ran, is the one drawn fresh after it
     assert ((tmp_path / "beside" / "entropy.png").read_bytes()
             == (tmp_path / "after" / "entropy.png").read_bytes())
@@ -66,12 +73,21 @@ def test_a_bad_frame_is_reported_with_the_frames_done(tmp_path):
             analysis.series(scene.frames)
     assert info.value.frames_done == 2
     # and the whole dump, analysed the same way, gives the run's series
-    with ConcurrentAnalysis() as analysis:
-        dump = tmp_path / "run" / "trajectory.lammpstrj"
-        analysis.start(dump, dump, dt=scene.dt, kernel=scene.kernel, m=scene.m, eos=scene.eos,
-                       grid=scene.grid, tau=scene.tau)
-        got = analysis.series(scene.frames)
-        _same(got, {k: run.series[k] for k in got})
+    # with the run's table checked beside it: the run's own pair_write numbers; a table it
+    # cannot check (no file) is left to the pipeline (None)
+    spec = TableSpec(scene.kernel, m=scene.m, D=scene.D)
+    for table_dir, expected in ((tmp_path / "run", {k: run.attrs[k] for k in run.attrs
+                                                   if k.startswith("table_error") or k in
+                                                   ("table_force_error", "table_energy_error")}),
+                                (tmp_path, None)):
+        with ConcurrentAnalysis() as analysis:
+            dump = tmp_path / "run" / "trajectory.lammpstrj"
+            analysis.start(dump, dump, dt=scene.dt, kernel=scene.kernel, m=scene.m,
+                           eos=scene.eos, grid=scene.grid, tau=scene.tau,
+                           table={"spec": spec, "run_dir": table_dir})
+            got = analysis.series(scene.frames)
+            _same(got, {k: run.series[k] for k in got})
+            assert analysis.table_error() == expected
 
 
 def _children(pid: int) -> list[int]:

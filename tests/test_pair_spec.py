@@ -68,3 +68,32 @@ def test_error_falls_with_size(tmp_path):
 def test_bad_spec(kw, name):
     with pytest.raises(ParameterError, match=f"^{name} must be"):
         TableSpec(Lucy(6.0), **kw)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_check_of_its_own_is_the_runs_check(tmp_path, dim):
+    """TableSpec.check (an empty box in a LAMMPS instance of its own: what the analysis process
+    runs beside the MD) measures the numbers the run's own pair_write gives, in 2D and 3D."""
+    from pyspam.lammps_engine import lammps_forces
+
+    spec = TableSpec(Lucy(6.0, dim=dim), n=3001)
+    side = 13.0
+    x = np.random.default_rng(dim).uniform(0.0, side, (40, dim))
+    lammps_forces(tmp_path, x, np.zeros(dim), np.full(dim, side), spec)  # its pair_write
+    in_run = spec.measured_error(tmp_path)
+    assert "\npair_write" in (tmp_path / "in.lammps").read_text()
+    alone = spec.check(tmp_path)
+    assert alone == in_run and alone["table_error_points"] == 6002
+
+
+def test_a_run_without_the_check_leaves_it_out(tmp_path):
+    from pyspam.lammps_session import setup_commands
+
+    spec = TableSpec(Lucy(6.0), n=101)
+    x = np.array([[1.0, 1.0], [2.0, 1.5]])
+    with_check = setup_commands(tmp_path, x, np.zeros_like(x), np.zeros(2), np.full(2, 13.0), spec)
+    without = setup_commands(tmp_path, x, np.zeros_like(x), np.zeros(2), np.full(2, 13.0), spec,
+                             check=False)
+    added = [ln for ln in with_check if ln not in without and not ln.startswith("#")]
+    assert len(added) == 1 and added[0].startswith("pair_write")
+    assert any(ln.startswith("pair_style") for ln in without)
