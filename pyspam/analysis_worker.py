@@ -273,15 +273,20 @@ class _Follower:
         if p.get("convert"):
             from .lammps_session import load_lammps
 
-            self.in_text = int(p["convert"]["text_frames"])
+            self.in_text = self.text_start = int(p["convert"]["text_frames"])
+            self.ts = None  # the Timestep the binary frames are analysed in
             try:  # the library loads now, while the MD starts
                 load_lammps()
             except Exception as exc:
                 self.error = f"the dump's converter: {type(exc).__name__}: {exc}"
 
     def _convert(self, ready: int) -> None:
-        """Append the binary frames up to frame ``ready`` to the text dump."""
+        """Append the binary frames up to frame ``ready`` to the text dump and analyse each one
+        from its doubles (:func:`pyspam.dump_reader.set_frame`: the float32 numbers reading
+        the text back would give, without parsing it: 19 ms of the worker's 50 ms a frame at
+        the default N, on the core beside LAMMPS's)."""
         from .dump_frames import TextDump, frame_path, frame_steps
+        from .dump_reader import set_frame
 
         run_dir = self.p["convert"]["run_dir"]
         if self.text is None:  # once frame 0 is dumped, the run's data file is whole
@@ -290,8 +295,18 @@ class _Follower:
             steps = frame_steps(run_dir)
             if not steps:
                 raise FileNotFoundError(f"no binary frame for frame {self.in_text}")
-            self.text.append(frame_path(run_dir, steps[0]))
+            frame = self.text.append(frame_path(run_dir, steps[0]))
+            if self.ts is None:
+                from MDAnalysis.coordinates.timestep import Timestep
+
+                self.ts = Timestep(len(frame.data), velocities=True, dt=self.p["dt"])
+            ts = self.ts
+            ts.frame = self.in_text
+            set_frame(ts, frame.step, frame.bounds, frame.tilt if frame.triclinic else None,
+                      frame.data[:, 1:4], frame.data[:, 4:7])
             self.in_text += 1
+            self.rows.append(self.row(ts, ts.positions, ts.velocities, self.p["kernel"],
+                                      self.p["m"], self.eos, self.p["grid"]))
 
     def _open(self, ready: int):
         from .dump_reader import FastDumpReader
@@ -314,20 +329,26 @@ class _Follower:
         if self.error is not None:
             return
         try:
-            if self.p.get("convert"):
+            if self.p.get("convert"):  # a resumed run's frames before it, from the text
+                self._read_text(min(ready, self.text_start))
                 self._convert(ready)
-            while len(self.rows) < ready:
-                if self.reader is None:
-                    self.reader = self._open(ready)  # reads frame 0 itself
-                    ts = self.reader.ts
-                else:
-                    self.reader._ready = ready
-                    ts = self.reader._read_next_timestep()
-                self.rows.append(self.row(ts, ts.positions, ts.velocities, self.p["kernel"],
-                                          self.p["m"], self.eos, self.p["grid"]))
+            else:
+                self._read_text(ready)
         except Exception as exc:  # reported at the end, with the frames done
             self.error = (f"frame {len(self.rows)}: {type(exc).__name__}: "
                           f"{' '.join(str(exc).split())}")
+
+    def _read_text(self, ready: int) -> None:
+        """Read and analyse the text dump's frames up to frame ``ready``."""
+        while len(self.rows) < ready:
+            if self.reader is None:
+                self.reader = self._open(ready)  # reads frame 0 itself
+                ts = self.reader.ts
+            else:
+                self.reader._ready = ready
+                ts = self.reader._read_next_timestep()
+            self.rows.append(self.row(ts, ts.positions, ts.velocities, self.p["kernel"],
+                                      self.p["m"], self.eos, self.p["grid"]))
 
     def series(self) -> dict:
         from .series import PER_FRAME, SERIES, conclude_series

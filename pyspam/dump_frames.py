@@ -151,8 +151,8 @@ class TextDump:
             self.lmp = None
         return False
 
-    def append(self, path) -> int:
-        """Append the binary frame at ``path`` to the text dump, then delete it; returns its step."""
+    def append(self, path) -> BinaryFrame:
+        """Append the binary frame at ``path`` to the text dump, then delete it; returns it."""
         frame = read_binary_frame(path)
         if frame.columns != COLUMNS or len(frame.data) != self.n:
             raise DumpError(f"{path}: columns {frame.columns} for {len(frame.data)} atoms; the "
@@ -169,7 +169,7 @@ class TextDump:
             self.lmp.command(f"write_dump all custom {DUMP_PART} id x y z vx vy vz modify sort "
                              "id format float %.17g append yes")
         os.unlink(path)
-        return frame.step
+        return frame
 
 
 def complete_text_dump(run_dir, n_atoms: int, dim: int, dump_every: int,

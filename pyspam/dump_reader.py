@@ -33,28 +33,19 @@ class FastDumpReader(_DumpReader):
             raise EOFError
         f.readline()  # ITEM: TIMESTEP
         step = int(f.readline())
-        ts.data["step"] = step
-        ts.data["time"] = step * ts.dt
         f.readline()  # ITEM: NUMBER OF ATOMS
         n = int(f.readline())
         if n != self.n_atoms:
             raise ValueError("Number of atoms in trajectory changed this is not supported in "
                              "MDAnalysis")
-        if len(f.readline().split()) == 9:  # ITEM: BOX BOUNDS xy xz yz ...: as the stock reader
+        if len(f.readline().split()) == 9:  # ITEM: BOX BOUNDS xy xz yz ...
             xlo_b, xhi_b, xy = map(float, f.readline().split())
             ylo_b, yhi_b, xz = map(float, f.readline().split())
             zlo, zhi, yz = map(float, f.readline().split())
-            xlo = xlo_b - min(0.0, xy, xz, xy + xz)
-            xhi = xhi_b - max(0.0, xy, xz, xy + xz)
-            ylo = ylo_b - min(0.0, yz)
-            yhi = yhi_b - max(0.0, yz)
-            box = np.array([[xhi - xlo, 0.0, 0.0], [xy, yhi - ylo, 0.0], [xz, yz, zhi - zlo]])
-            ts.dimensions = mdamath.triclinic_box(*box)
+            bounds, tilt = (xlo_b, xhi_b, ylo_b, yhi_b, zlo, zhi), (xy, xz, yz)
         else:
-            xlo, xhi = map(float, f.readline().split())
-            ylo, yhi = map(float, f.readline().split())
-            zlo, zhi = map(float, f.readline().split())
-            ts.dimensions = xhi - xlo, yhi - ylo, zhi - zlo, 90.0, 90.0, 90.0
+            bounds = tuple(float(b) for _ in range(3) for b in f.readline().split())
+            tilt = None
         attrs = f.readline().split()[2:]  # ITEM: ATOMS ...
         try:
             cols = [attrs.index(c) for c in COLUMNS]
@@ -69,8 +60,34 @@ class FastDumpReader(_DumpReader):
         if not np.array_equal(ids, np.rint(ids)):
             raise ValueError(f"frame {ts.frame}: atom ids are not integers")
         rows = table[np.argsort(ids.astype(np.int64), kind="stable")]  # in id order
-        ts.positions = rows[:, cols[1:4]].astype(np.float32)
-        ts.positions -= np.array([xlo, ylo, zlo])[None, :]  # to the origin, as the stock reader
-        ts.has_velocities = True
-        ts.velocities = rows[:, cols[4:7]].astype(np.float32)
+        set_frame(ts, step, bounds, tilt, rows[:, cols[1:4]], rows[:, cols[4:7]])
         return ts
+
+
+def set_frame(ts, step: int, bounds, tilt, x, v) -> None:
+    """Fill the MDAnalysis Timestep ``ts`` with one frame, as :class:`FastDumpReader` does from
+    a text dump (the stock reader's conventions): ``bounds`` xlo xhi ylo yhi zlo zhi (the
+    bounding box if ``tilt``, xy xz yz, is given: a triclinic cell), ``x`` and ``v`` (N, 3)
+    float64 in id order, rounded once to float32; the positions shifted to the box's origin.
+
+    The analysis process fills its Timesteps from the run's binary frames through this
+    (:mod:`pyspam.analysis_worker`): the same doubles as the text dump's ``%.17g`` digits (and
+    its box's ``%.16e``), which parse back to them exactly, so the same float32 numbers as
+    reading that text back (tested), without parsing it."""
+    xlo, xhi, ylo, yhi, zlo, zhi = (float(b) for b in bounds)
+    if tilt is not None:  # from the bounding box to the cell, as the stock reader
+        xy, xz, yz = (float(t) for t in tilt)
+        xlo -= min(0.0, xy, xz, xy + xz)
+        xhi -= max(0.0, xy, xz, xy + xz)
+        ylo -= min(0.0, yz)
+        yhi -= max(0.0, yz)
+        box = np.array([[xhi - xlo, 0.0, 0.0], [xy, yhi - ylo, 0.0], [xz, yz, zhi - zlo]])
+        ts.dimensions = mdamath.triclinic_box(*box)
+    else:
+        ts.dimensions = xhi - xlo, yhi - ylo, zhi - zlo, 90.0, 90.0, 90.0
+    ts.data["step"] = step
+    ts.data["time"] = step * ts.dt
+    ts.positions = np.asarray(x).astype(np.float32)
+    ts.positions -= np.array([xlo, ylo, zlo])[None, :]  # to the origin, as the stock reader
+    ts.has_velocities = True
+    ts.velocities = np.asarray(v).astype(np.float32)

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from helpers import assert_identical_runs, run_cli
@@ -32,6 +33,46 @@ def test_text_dump_formatted_beside_is_the_one_lammps_writes(tmp_path, scene):
     assert_identical_runs(tmp_path / "beside", tmp_path / "direct")  # series and dump bytes
     assert beside.attrs["analysis_beside_md"] and not direct.attrs["analysis_beside_md"]
     assert not (tmp_path / "beside" / FRAMES_DIR).exists()  # every frame converted, then removed
+
+
+@pytest.mark.parametrize("scene", [
+    FreeExpansion(side=16, t_end=0.5, frames=9),
+    FreeExpansion(side=16, t_end=0.5, frames=5, cell="hex"),      # a triclinic box
+    FreeExpansion(dim=3, side=8, h=4.0, t_end=0.2, frames=3),
+], ids=["square", "hex", "3d"])
+def test_a_binary_frame_gives_the_timestep_its_text_gives(tmp_path, scene):
+    """The analysis process analyses each binary frame from its doubles (set_frame), not from
+    the text it formats: the Timestep is, bit for bit, the one the text dump reads back as."""
+    from MDAnalysis.coordinates.timestep import Timestep
+
+    from pyspam.dump_frames import complete_text_dump, frame_path
+    from pyspam.dump_reader import FastDumpReader, set_frame
+    from pyspam.lammps_engine import run_free_expansion
+    from pyspam.pair_spec import TableSpec
+
+    run = tmp_path / "run"
+    st = scene.initial_state()
+    run_free_expansion(run, st.x, st.v, st.box_lo, st.box_hi, pair=TableSpec(scene.kernel),
+                       dt=scene.dt, dump_every=scene.dump_every, frames=scene.frames,
+                       tilt=st.tilt, binary_frames=True)
+    from_binary = []
+    for k, step in enumerate(frame_steps(run)):
+        frame = read_binary_frame(frame_path(run, step))
+        ts = Timestep(scene.n, velocities=True, dt=scene.dt)
+        ts.frame = k
+        set_frame(ts, frame.step, frame.bounds, frame.tilt if frame.triclinic else None,
+                  frame.data[:, 1:4], frame.data[:, 4:7])
+        from_binary.append(ts.copy())
+    assert len(from_binary) == scene.frames and bool(from_binary[0].triclinic_dimensions[1, 0]) \
+        == (scene.cell == "hex")
+    complete_text_dump(run, scene.n, scene.dim, scene.dump_every)
+    reader = FastDumpReader(run / "trajectory.lammpstrj.part", dt=scene.dt)
+    assert reader.n_frames == scene.frames
+    for a, b in zip(from_binary, reader):
+        assert a.frame == b.frame and a.data["step"] == b.data["step"] and a.time == b.time
+        for name in ("positions", "velocities", "dimensions"):
+            x, y = getattr(a, name), getattr(b, name)
+            assert x.dtype == y.dtype == np.float32 and np.array_equal(x, y), name
 
 
 def _one_frame(tmp_path):
