@@ -390,8 +390,8 @@ def idle() -> None:
 def _prepared_figure(follower):
     """The run's figure (:class:`pyspam.plots.EntropyFigure`), built and drawn once on stand-in
     data while the MD runs: the draw after the MD, which the run waits for, then finds the
-    renderer's caches (fonts, the labels' mathtext, text sizes) warm: 0.05-0.1 s against
-    0.2-0.3 s fresh here (``benchmarks/RESULTS.md``). None if it cannot be built (the real
+    renderer's caches (fonts, the labels' mathtext, text sizes) warm: 0.11 s against
+    0.21-0.29 s fresh here (``benchmarks/figure_cost.py``). None if it cannot be built (the real
     figure is then drawn fresh, and reports its own errors)."""
     import numpy as np
 

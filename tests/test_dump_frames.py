@@ -19,12 +19,13 @@ from pyspam.errors import DumpError
 from pyspam.runs import expand
 from pyspam.scenes import FreeExpansion
 
+#: a square cell, a triclinic (hexagonal) one and 3D
+CELLS = [FreeExpansion(side=16, t_end=0.5, frames=9),
+         FreeExpansion(side=16, t_end=0.5, frames=5, cell="hex"),
+         FreeExpansion(dim=3, side=8, h=4.0, t_end=0.2, frames=3)]
 
-@pytest.mark.parametrize("scene", [
-    FreeExpansion(side=16, t_end=0.5, frames=9),
-    FreeExpansion(side=16, t_end=0.5, frames=5, cell="hex"),      # a triclinic box
-    FreeExpansion(dim=3, side=8, h=4.0, t_end=0.2, frames=3),
-], ids=["square", "hex", "3d"])
+
+@pytest.mark.parametrize("scene", CELLS, ids=["square", "hex", "3d"])
 def test_text_dump_formatted_beside_is_the_one_lammps_writes(tmp_path, scene):
     beside = expand(scene, tmp_path / "beside")  # binary frames, formatted by the worker
     direct = expand(scene, tmp_path / "direct", concurrent_analysis=False)  # LAMMPS's text dump
@@ -35,11 +36,7 @@ def test_text_dump_formatted_beside_is_the_one_lammps_writes(tmp_path, scene):
     assert not (tmp_path / "beside" / FRAMES_DIR).exists()  # every frame converted, then removed
 
 
-@pytest.mark.parametrize("scene", [
-    FreeExpansion(side=16, t_end=0.5, frames=9),
-    FreeExpansion(side=16, t_end=0.5, frames=5, cell="hex"),      # a triclinic box
-    FreeExpansion(dim=3, side=8, h=4.0, t_end=0.2, frames=3),
-], ids=["square", "hex", "3d"])
+@pytest.mark.parametrize("scene", CELLS, ids=["square", "hex", "3d"])
 def test_a_binary_frame_gives_the_timestep_its_text_gives(tmp_path, scene):
     """The analysis process analyses each binary frame from its doubles (set_frame), not from
     the text it formats: the Timestep is, bit for bit, the one the text dump reads back as."""
