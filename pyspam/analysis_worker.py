@@ -11,8 +11,11 @@ it is complete (``frames_ready``), with MDAnalysis's own LAMMPS dump reader
 computes a frame with: the series are bit for bit those of ``pyspam analyze`` of the same dump.
 At the end it hands the series back, then writes ``results.h5`` and the figure with the
 attributes the pipeline adds. When LAMMPS dumps binary frames (:mod:`pyspam.dump_frames`), the
-worker first appends each to the text dump (with a LAMMPS instance of its own), then reads it
-back from there like any frame: the text dump is formatted on the core the MD leaves free.
+worker appends each to the text dump (with a LAMMPS instance of its own), so that the text dump
+is formatted on the core the MD leaves free, and analyses it from the frame's doubles
+(:func:`pyspam.dump_reader.set_frame`, the function the text reader fills its Timesteps with:
+the same float32 numbers as the text read back, tested). It also checks the run's pair table
+(:meth:`pyspam.pair_spec.TableSpec.check`) and builds the run's figure while the MD runs.
 
 The two processes talk through the worker's stdin and stdout (pickled tuples); the worker's
 stderr goes to a temporary file whose last line a failure quotes. The worker runs in its own
@@ -255,7 +258,9 @@ def _prewarm() -> None:
         pass
 
 class _Follower:
-    """Reads and analyses the dump's frames as they become complete."""
+    """Analyses the dump's frames as they become complete: binary frames (formatted into the text
+    dump first) from their doubles, text frames (a resumed run's earlier ones, or a text dump)
+    read through :class:`~pyspam.dump_reader.FastDumpReader`."""
 
     def __init__(self, p: dict):
         import numpy as np
