@@ -13,6 +13,11 @@ and 100 (the default's). LAMMPS rebuilds its neighbour lists on every restart st
 too, so a resumed run's set-up repeats exactly what the uninterrupted run did at that step;
 printed: whether the final positions and velocities are identical, and the largest difference.
 
+Part 3: the same ``run`` with a ``fix external pf/callback 128 1`` whose callback does nothing
+but look: whether the trajectory is the same bit for bit, and, at each callback's step, whether
+that step's frame is dumped yet (it is not: the callback comes after the forces, the dump at the
+step's end), so a callback at step n can announce the frame of step n - 128.
+
 Usage::
 
     python benchmarks/overhead.py --keep /tmp/ovh --pairs 1
@@ -54,10 +59,20 @@ if part == "setup":
     print(json.dumps(res))
 else:
     mode, sort, steps = arg[0], arg[1], int(arg[2])
-    if mode == "whole":
+    seen = []
+    if mode in ("whole", "callback"):
         for l in base:
             lmp.command(l.replace("sort 100 0.0", f"sort {sort} 0.0"))
         lmp.command("restart 256 r.a r.b")
+        if mode == "callback":
+            import os
+            lmp.command("dump d all custom 128 t.*.bin id x y z vx vy vz")
+            lmp.command("fix tick all external pf/callback 128 1")
+
+            def tick(caller, step, nlocal, ids, x, fext):
+                seen.append([int(step), os.path.exists(f"t.{int(step)}.bin")])
+
+            lmp.set_fix_external_callback("tick", tick, None)
         lmp.command(f"run {steps}")
     else:
         lmp.command(f"read_restart {mode}")
@@ -70,7 +85,8 @@ else:
         lmp.command(f"run {steps - int(lmp.get_thermo('step'))}")
     n = lmp.extract_setting("nlocal")
     order = np.argsort(np.array(lmp.numpy.extract_atom("id")[:n]))
-    np.savez(f"final.{'whole' if mode == 'whole' else 'resumed'}.npz",
+    print(json.dumps(seen))
+    np.savez(f"final.{mode if mode in ('whole', 'callback') else 'resumed'}.npz",
              x=np.array(lmp.numpy.extract_atom("x")[:n])[order],
              v=np.array(lmp.numpy.extract_atom("v")[:n])[order])
 """
@@ -112,6 +128,12 @@ def main(argv=None) -> int:
             diff = max(float(np.abs(a["x"] - b["x"]).max()), float(np.abs(a["v"] - b["v"]).max()))
             print(f"sort every {sort}, restart every 256, resumed from step {args.steps - 256} to "
                   f"{args.steps}: identical {same}, largest difference {diff:.3g}")
+            if sort == 128:
+                seen = json.loads(child([bare, "resume", "callback", sort, args.steps], tmp))
+                c = np.load(Path(tmp) / "final.callback.npz")
+                same = np.array_equal(a["x"], c["x"]) and np.array_equal(a["v"], c["v"])
+                print(f"with a fix external callback every 128 steps: identical {same}; at each "
+                      f"callback (step, that step's frame dumped yet): {seen}")
     return 0
 
 
