@@ -383,14 +383,13 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
     # LAMMPS dumps binary frames, which the analysis process formats as the text dump beside
     # the MD (pyspam.dump_frames: 0.25 s of the default run's MD)
     binary = engine == "lammps" and analysis is not None
+    table = table if binary else None  # a worker that could not start checks nothing
     if analysis is not None:
         convert = None
         if binary:
             text_frames = (json.loads((run_dir / CHECKPOINT_FILE).read_text())["frame"] + 1
                            if resume else 0)
             convert = {"run_dir": run_dir, "dim": scene.dim, "text_frames": text_frames}
-        if not binary:
-            table = None
         analysis.start(run_dir / DUMP_PART, run_dir / DUMP_FILE, dt=scene.dt,
                        kernel=scene.kernel, m=scene.m, eos=scene.eos, grid=scene.grid,
                        tau=scene.tau, convert=convert,

@@ -217,3 +217,29 @@ def test_a_busy_worker_dies_with_its_pipeline(tmp_path):
         time.sleep(0.02)
     os.kill(pid, signal.SIGKILL)
     raise AssertionError("the analysis process outlived its pipeline")
+
+
+def test_a_worker_dead_before_the_run_leaves_all_to_the_pipeline(tmp_path, monkeypatch):
+    """An analysis process that died before the MD (killed here, as it is taken): the pipeline
+    analyses after the MD and checks the pair table in the run's set-up itself; the results are
+    those of a run without the worker, table errors included."""
+    from pyspam import analysis_worker
+
+    taken = analysis_worker.take
+
+    def dead():
+        worker = taken()
+        worker._proc.kill()
+        worker._proc.wait()
+        return worker
+
+    monkeypatch.setattr(analysis_worker, "take", dead)
+    scene = FreeExpansion(side=12, t_end=0.25, frames=5)
+    run = expand(scene, tmp_path / "dead")
+    monkeypatch.undo()
+    alone = expand(scene, tmp_path / "alone", concurrent_analysis=False)
+    assert not run.attrs["analysis_beside_md"]
+    assert "\npair_write" in (tmp_path / "dead" / "in.lammps").read_text()
+    table = [k for k in alone.attrs if k.startswith("table_")]
+    assert len(table) >= 5 and all(run.attrs[k] == alone.attrs[k] for k in table)
+    _same(run.series, alone.series)
