@@ -8,8 +8,10 @@ HDF5) stays in the parent, exactly as in a serial run.
 Parent side, :func:`run_mpi`
     writes the call, :func:`pyspam.lammps_engine.run_free_expansion`'s arguments, to
     ``mpi_job.json`` (numbers and the pair's specification) and ``mpi_state.npz`` (the initial
-    state), starts the launcher in its own session (so a terminal's Ctrl-C reaches it once, through
-    the parent), forwards SIGINT/SIGTERM to it (``mpiexec`` passes them to every rank), reports
+    state), starts the launcher in its own process group (so a terminal's Ctrl-C reaches it once,
+    through the parent; in the parent's session, so that Linux's autogroup scheduling puts the
+    ranks in one group with the SCHED_IDLE analysis process, which then yields to them:
+    :mod:`pyspam.analysis_worker`), forwards SIGINT/SIGTERM to it (``mpiexec`` passes them to every rank), reports
     progress from ``checkpoint.json``, and turns the outcome back into an
     :class:`~pyspam.lammps_engine.LammpsRecord` or the same exception a serial run raises. The
     launcher's output goes to ``mpi.log``.
@@ -210,7 +212,7 @@ def run_mpi(run_dir, x, v, box_lo, box_hi, *, pair, nprocs: int, progress=None, 
         log.write(shlex.join(cmd) + "\n")
         log.flush()
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=run_dir,
-                                env=_worker_env(kwargs.get("threads", 1)), start_new_session=True)
+                                env=_worker_env(kwargs.get("threads", 1)), process_group=0)
 
     def forward():
         if proc.poll() is None:
