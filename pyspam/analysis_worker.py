@@ -11,18 +11,22 @@ it is complete (``frames_ready``), with MDAnalysis's own LAMMPS dump reader
 computes a frame with: the series are bit for bit those of ``pyspam analyze`` of the same dump.
 At the end it hands the series back, then writes ``results.h5`` and the figure with the
 attributes the pipeline adds. When LAMMPS dumps binary frames (:mod:`pyspam.dump_frames`), the
-worker appends each to the text dump (with a LAMMPS instance of its own), so that the text dump
-is formatted on the core the MD leaves free, and analyses it from the frame's doubles
-(:func:`pyspam.dump_reader.set_frame`, the function the text reader fills its Timesteps with:
-the same float32 numbers as the text read back, tested). It also checks the run's pair table
-(:meth:`pyspam.pair_spec.TableSpec.check`) and builds the run's figure while the MD runs.
+worker appends each to the text dump (compiled, :mod:`pyspam.text_frame`: LAMMPS's bytes), so
+that the text dump is formatted on the core the MD leaves free, and analyses it from the frame's
+doubles (:func:`pyspam.dump_reader.set_frame`, the function the text reader fills its Timesteps
+with: the same float32 numbers as the text read back, tested). It also checks the run's pair
+table (:meth:`pyspam.pair_spec.TableSpec.check`) and builds the run's figure while the MD runs.
 
 The two processes talk through the worker's stdin and stdout (pickled tuples); the worker's
 stderr goes to a temporary file whose last line a failure quotes. The worker runs in its own
-session and ignores SIGINT: a signal stops the MD, and the pipeline ends the worker. If the
-pipeline dies, the worker reads end-of-file and exits. Once it has handed over the
-initial state (:meth:`ConcurrentAnalysis.request_state`) it runs under Linux's SCHED_IDLE
-policy (:func:`idle`), so that it takes a core only when LAMMPS leaves one idle.
+process group (out of the terminal's Ctrl-C) and ignores SIGINT: a signal stops the MD, and the
+pipeline ends the worker. If the pipeline dies, the worker reads end-of-file and exits. Once it
+has handed over the initial state (:meth:`ConcurrentAnalysis.request_state`) it runs under
+Linux's SCHED_IDLE policy (:func:`idle`), so that it takes a core only when LAMMPS leaves one
+idle. It stays in the pipeline's session: Linux's autogroups (``kernel.sched_autogroup_enabled``,
+on here) schedule each session as one group, and a worker in a session of its own got, as its
+group's share, half the machine against LAMMPS's threads whatever its policy (measured: 45-55%
+of a core beside ``--threads 2``).
 """
 
 from __future__ import annotations
@@ -93,7 +97,7 @@ class ConcurrentAnalysis:
         self.ready = 0
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "pyspam.analysis_worker"], stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE, stderr=self._err, env=_worker_env(), start_new_session=True)
+            stdout=subprocess.PIPE, stderr=self._err, env=_worker_env(), process_group=0)
 
     def request_state(self, scene) -> None:
         """Ask for ``scene.initial_state()``, computed here while the pipeline loads LAMMPS (the
@@ -276,12 +280,12 @@ class _Follower:
         self.np = np
         self.text = None  # the converter of binary frames, if the frames come so
         if p.get("convert"):
-            from .lammps_session import load_lammps
+            from .text_frame import format_rows
 
             self.in_text = self.text_start = int(p["convert"]["text_frames"])
             self.ts = None  # the Timestep the binary frames are analysed in
-            try:  # the library loads now, while the MD starts
-                load_lammps()
+            try:  # the formatter's machine code loads now, while the MD starts
+                format_rows(np.arange(1, 3), np.ones((2, 6)))
             except Exception as exc:
                 self.error = f"the dump's converter: {type(exc).__name__}: {exc}"
 

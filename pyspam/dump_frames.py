@@ -6,11 +6,11 @@ Formatting the text dump (seven columns at ``%.17g``) cost LAMMPS 0.25 s of the 
 issue 17), and LAMMPS does it on the MD's own core. So when the analysis runs in a second process
 (:mod:`pyspam.analysis_worker`), LAMMPS writes each frame as a binary file
 (``frames/trajectory.<step>.bin``: exact doubles, sorted by id, ``lammps_inputs/dump_frames.in``)
-and that process appends it to the text dump with a LAMMPS instance of its own
-(:class:`TextDump`): the frame's positions and velocities are set exactly (no remapping into the
-box, which ``read_dump`` would do) and ``write_dump`` writes them with the run's own format, so
-the text dump holds the very bytes LAMMPS writes directly (tested against a text dump of the same
-run). Frames the analysis process did not convert (it failed, the run was interrupted, or the
+and that process appends it to the text dump (:class:`TextDump`) with the compiled formatter of
+:mod:`pyspam.text_frame`, which writes the very bytes LAMMPS writes directly (tested against a
+text dump of the same run, square, hexagonal and 3D) in a seventh of the time LAMMPS's own
+``write_dump`` took there (on two cores taken by the MD's threads, that time was the MD's).
+Frames the analysis process did not convert (it failed, the run was interrupted, or the
 process was killed) are converted by the pipeline itself (:func:`complete_text_dump`); a
 resumed run converts those up to its checkpoint first. The text dump stays the one trajectory
 users and ``pyspam analyze`` read; the binary files are deleted once converted.
@@ -26,8 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import DumpError
-from .lammps_session import (DATA_FILE, DUMP_PART, _working_directory, fill_template,
-                             load_lammps, reopen_dump)
+from .lammps_session import DUMP_PART, reopen_dump
 
 FRAMES_DIR = "frames"
 #: the columns of the dump, in the order the analysis reads them
@@ -62,6 +61,7 @@ class BinaryFrame:
     tilt: np.ndarray    # xy xz yz (zeros if not triclinic)
     columns: tuple
     data: np.ndarray    # (natoms, len(columns)), float64
+    boundary: str = "pp pp pp"  # as the text dump's header gives it
 
 
 def read_binary_frame(path) -> BinaryFrame:
@@ -89,7 +89,11 @@ def read_binary_frame(path) -> BinaryFrame:
         raise DumpError(f"{path}: binary dump endianness {endian} / revision {revision} "
                         "(this reader knows 1 / 2)")
     step, natoms, triclinic = take("q"), take("q"), take("i")
-    take("6i")  # the boundary flags
+    flags = take("6i")  # the boundary flags: 0 p, 1 f, 2 s, 3 m, lower and upper per axis
+    try:
+        boundary = " ".join("psfm"[flags[2 * k]] + "psfm"[flags[2 * k + 1]] for k in range(3))
+    except IndexError:
+        raise DumpError(f"{path}: boundary flags {flags} unknown") from None
     bounds = np.array(take("6d"))
     tilt = np.array(take("3d")) if triclinic else np.zeros(3)
     size_one = take("i")
@@ -112,62 +116,58 @@ def read_binary_frame(path) -> BinaryFrame:
         raise DumpError(f"{path}: a binary frame of {natoms} atoms x {size_one} columns does not "
                         f"match its {data.size} values and columns {columns}")
     return BinaryFrame(int(step), int(triclinic), bounds, tilt, columns,
-                       data.reshape(int(natoms), int(size_one)))
+                       data.reshape(int(natoms), int(size_one)), boundary)
 
 
 class TextDump:
-    """Appends binary frames to the run's text dump (``trajectory.lammpstrj.part``) through a
-    LAMMPS instance of its own, which holds the run's atoms (read from its data file) and writes
-    each frame with ``write_dump``, exactly as the run's own text dump would be written.
+    """Appends binary frames to the run's text dump (``trajectory.lammpstrj.part``) as LAMMPS's
+    ``dump custom`` with ``format float %.17g`` and ``sort id`` writes them
+    (:func:`pyspam.text_frame.format_frame`).
 
-    Use as a context manager; :meth:`append` converts one binary frame and deletes it.
+    The first frame fixes the atom count and, for an orthogonal box, the box; a later frame that
+    differs, lacks an atom or is not sorted by id is refused by name. Use as a context manager;
+    :meth:`append` converts one binary frame and deletes it.
     """
 
     def __init__(self, run_dir, dim: int):
         self.run_dir = Path(run_dir).resolve()
         self.dim = int(dim)
-        self.lmp = None
+        self.n = None
+        self._bounds = None
+        self._out = None
 
     def __enter__(self):
-        lammps = load_lammps()
-        self.lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
-        with _working_directory(self.run_dir):  # LAMMPS sees pyspam's constant file names only
-            for line in fill_template("system", {"data_file": DATA_FILE, "m": 1.0,
-                                                 "dim": self.dim}):
-                if line.strip() and not line.lstrip().startswith("#"):
-                    self.lmp.command(line)
-        self.n = int(self.lmp.extract_setting("nlocal"))
-        ids = np.array(self.lmp.numpy.extract_atom("id")[:self.n])
-        if not np.array_equal(ids, np.arange(1, self.n + 1)):  # read_data keeps the file's order
-            raise DumpError("the converter's atoms are not in id order")
-        box = self.lmp.extract_box()  # boxlo, boxhi, xy, yz, xz, periodicity, box_change
-        self._bounds = np.array([box[0][0], box[1][0], box[0][1], box[1][1], box[0][2],
-                                 box[1][2]])
+        self._out = open(self.run_dir / DUMP_PART, "ab")
         return self
 
     def __exit__(self, *exc):
-        if self.lmp is not None:
-            self.lmp.close()
-            self.lmp = None
+        if self._out is not None:
+            self._out.close()
+            self._out = None
         return False
 
     def append(self, path) -> BinaryFrame:
         """Append the binary frame at ``path`` to the text dump, then delete it; returns it."""
+        from .text_frame import format_frame
+
         frame = read_binary_frame(path)
-        if frame.columns != COLUMNS or len(frame.data) != self.n:
+        n = len(frame.data) if self.n is None else self.n
+        if frame.columns != COLUMNS or len(frame.data) != n:
             raise DumpError(f"{path}: columns {frame.columns} for {len(frame.data)} atoms; the "
-                            f"run dumps {COLUMNS} for {self.n}")
-        if not np.array_equal(frame.data[:, 0], np.arange(1, self.n + 1)):
+                            f"run dumps {COLUMNS} for {n}")
+        if not np.array_equal(frame.data[:, 0], np.arange(1, n + 1)):
             raise DumpError(f"{path}: atoms not sorted by id")
-        if not frame.triclinic and not np.array_equal(frame.bounds, self._bounds):
-            raise DumpError(f"{path}: the box {frame.bounds.tolist()} is not the run's")
-        d = self.dim
-        self.lmp.numpy.extract_atom("x")[:self.n, :d] = frame.data[:, 1:1 + d]
-        self.lmp.numpy.extract_atom("v")[:self.n, :d] = frame.data[:, 4:4 + d]
-        with _working_directory(self.run_dir):
-            self.lmp.command(f"reset_timestep {frame.step}")
-            self.lmp.command(f"write_dump all custom {DUMP_PART} id x y z vx vy vz modify sort "
-                             "id format float %.17g append yes")
+        if not frame.triclinic:
+            if self._bounds is None:
+                self._bounds = frame.bounds
+            elif not np.array_equal(frame.bounds, self._bounds):
+                raise DumpError(f"{path}: the box {frame.bounds.tolist()} is not the run's "
+                                f"{self._bounds.tolist()}")
+        self.n = n
+        self._out.write(format_frame(frame.step, frame.bounds, frame.tilt, frame.triclinic,
+                                     frame.data[:, 0].astype(np.int64), frame.data[:, 1:],
+                                     COLUMNS, frame.boundary))
+        self._out.flush()  # the frame is whole in the file before the analysis says so
         os.unlink(path)
         return frame
 
