@@ -243,3 +243,24 @@ def test_a_worker_dead_before_the_run_leaves_all_to_the_pipeline(tmp_path, monke
     table = [k for k in alone.attrs if k.startswith("table_")]
     assert len(table) >= 5 and all(run.attrs[k] == alone.attrs[k] for k in table)
     _same(run.series, alone.series)
+
+
+def test_the_worker_yields_in_the_pipelines_session(tmp_path):
+    """The analysis process has a process group of its own (out of a terminal's Ctrl-C) but
+    stays in the pipeline's session, and runs under SCHED_IDLE once it is given its work: Linux's
+    autogroups schedule each session as one group, so in a session of its own its SCHED_IDLE was
+    void against LAMMPS's threads (it took half the machine)."""
+    from pyspam.kernels import Lucy
+
+    w = ConcurrentAnalysis()
+    try:
+        pid = w._proc.pid
+        assert os.getsid(pid) == os.getsid(0) and os.getpgid(pid) == pid != os.getpgid(0)
+        w.start(tmp_path / "none.part", tmp_path / "none", dt=0.05, kernel=Lucy(6.0), m=1.0,
+                eos=None, grid=None, tau=1.0)
+        t0 = time.time()
+        while os.sched_getscheduler(pid) != os.SCHED_IDLE and time.time() - t0 < 30:
+            time.sleep(0.05)
+        assert os.sched_getscheduler(pid) == os.SCHED_IDLE
+    finally:
+        w.close()
