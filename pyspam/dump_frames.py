@@ -91,7 +91,7 @@ def read_binary_frame(path) -> BinaryFrame:
     step, natoms, triclinic = take("q"), take("q"), take("i")
     flags = take("6i")  # the boundary flags: 0 p, 1 f, 2 s, 3 m, lower and upper per axis
     try:
-        boundary = " ".join("psfm"[flags[2 * k]] + "psfm"[flags[2 * k + 1]] for k in range(3))
+        boundary = " ".join("pfsm"[flags[2 * k]] + "pfsm"[flags[2 * k + 1]] for k in range(3))
     except IndexError:
         raise DumpError(f"{path}: boundary flags {flags} unknown") from None
     bounds = np.array(take("6d"))

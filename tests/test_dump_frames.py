@@ -170,3 +170,33 @@ def test_text_dump_cut_to_no_frame(tmp_path):
     assert complete_text_dump(run, scene.n, 2, scene.dump_every) == 1
     first = b"".join(whole.splitlines(keepends=True)[:scene.n + 9])
     assert (run / DUMP_PART).read_bytes() == first  # frame 0, whole and once
+
+
+@pytest.mark.parametrize("boundary, dim", [("p p p", 2), ("f f p", 2), ("s s p", 2), ("m m p", 2),
+                                           ("fs sm p", 2), ("pp fm sf", 3)])
+def test_text_frame_gives_the_boundary_lammps_gives(tmp_path, boundary, dim):
+    """The binary frame's boundary flags (0 p, 1 f, 2 s, 3 m) become the text header's letters as
+    LAMMPS's own text dump writes them, for every style (pyspam's runs are periodic)."""
+    from pyspam.dump_frames import TextDump
+    from pyspam.lammps_engine import load_lammps
+    from pyspam.lammps_session import DUMP_PART
+
+    lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    for c in ("units lj", f"dimension {dim}", "atom_style atomic", f"boundary {boundary}",
+              "lattice sq 1.0" if dim == 2 else "lattice sc 1.0",
+              "region box block 0 4 0 4 " + ("-0.5 0.5" if dim == 2 else "0 4"),
+              "create_box 1 box", "create_atoms 1 box", "mass 1 1.0",
+              "displace_atoms all random 0.2 0.2 0.0 4821", "velocity all create 1.0 9137",
+              "pair_style zero 1.0", "pair_coeff * *"):
+        lmp.command(c)
+    cols = "id x y z vx vy vz"
+    lmp.command(f"write_dump all custom {tmp_path}/lammps.txt {cols} modify sort id "
+                "format float %.17g")
+    lmp.command(f"write_dump all custom {tmp_path}/frame.bin {cols} modify sort id")
+    lmp.close()
+    with TextDump(tmp_path, dim) as text:
+        text.append(tmp_path / "frame.bin")
+    ours = (tmp_path / DUMP_PART).read_text()
+    assert ours == (tmp_path / "lammps.txt").read_text()
+    assert ours.splitlines()[4] == "ITEM: BOX BOUNDS " + " ".join(
+        b if len(b) == 2 else 2 * b for b in boundary.split())
