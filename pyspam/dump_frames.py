@@ -8,8 +8,10 @@ issue 17), and LAMMPS does it on the MD's own core. So when the analysis runs in
 (``frames/trajectory.<step>.bin``: exact doubles, sorted by id, ``lammps_inputs/dump_frames.in``)
 and that process appends it to the text dump (:class:`TextDump`) with the compiled formatter of
 :mod:`pyspam.text_frame`, which writes the very bytes LAMMPS writes directly (tested against a
-text dump of the same run, square, hexagonal and 3D) in a seventh of the time LAMMPS's own
-``write_dump`` took there (on two cores taken by the MD's threads, that time was the MD's).
+text dump of the same run, square, hexagonal and 3D, and for every boundary style) in a fifth of
+the time LAMMPS's own ``write_dump`` takes (10 ms against 50 ms a frame at N = 16384, the binary
+frame 1 ms: ``benchmarks/text_dump_cost.py``); on two cores taken by the MD's threads, the time
+a LAMMPS formatting there took was the MD's.
 Frames the analysis process did not convert (it failed, the run was interrupted, or the
 process was killed) are converted by the pipeline itself (:func:`complete_text_dump`); a
 resumed run converts those up to its checkpoint first. The text dump stays the one trajectory

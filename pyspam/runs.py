@@ -203,7 +203,7 @@ def finish_text_dump(run_dir: Path, scene: FreeExpansion) -> None:
     from .dump_frames import clear_frames, complete_text_dump
 
     complete_text_dump(run_dir, scene.n, scene.dim, scene.dump_every)
-    if (run_dir / DUMP_PART).exists():  # whole frames only: each one written by one write_dump
+    if (run_dir / DUMP_PART).exists():  # whole frames only (cut above)
         os.replace(run_dir / DUMP_PART, run_dir / DUMP_FILE)
     clear_frames(run_dir)
 
