@@ -47,14 +47,31 @@ from .pair_spec import EamSpec, LeptonSpec, TableSpec
 
 #: the runs here, and the session layer's names that callers have always imported from here
 __all__ = ["LammpsRecord", "run_free_expansion", "lammps_forces", "sample_trajectory",
-           "CHECKPOINT_FILE", "CHECKPOINT_RESTARTS", "BALANCE", "BALANCE_EVERY",
+           "CHECKPOINT_FILE", "CHECKPOINT_RESTARTS", "SORT_EVERY", "sort_interval", "BALANCE",
+           "BALANCE_EVERY",
            "BALANCE_THRESHOLD", "DATA_FILE", "DUMP_FILE", "DUMP_PART", "INPUT_FILE", "LOG_FILE",
            "SHARED_INPUT", "LammpsSession", "balance_commands", "check_close_pairs",
            "fill_template", "finalize_dump", "lammps_version", "load_lammps", "mpi_world",
            "omp_commands", "reopen_dump", "setup_commands", "write_data_file"]
 
 CHECKPOINT_FILE = "checkpoint.json"
+#: frame k's restart file is ``CHECKPOINT_RESTARTS[k % 2]``
 CHECKPOINT_RESTARTS = ("checkpoint-a.restart", "checkpoint-b.restart")
+#: LAMMPS sorts the atoms in memory about this often (steps): unsorted, a mixed gas cost up to
+#: 6x a step at N = 262144 (docs/scaling.md); 50 to 200 are alike (the settings sweep,
+#: benchmarks/RESULTS.md)
+SORT_EVERY = 100
+
+
+def sort_interval(dump_every: int) -> int:
+    """The divisor of ``dump_every`` nearest :data:`SORT_EVERY` by ratio, not below 50 steps
+    (a frame interval below 50 is its own): 128 -> 128, 62 -> 62, 300 -> 100, a prime 1009 -> 1009.
+
+    The frames' steps must be sort steps: a run resumed from a frame's restart file sorts in its
+    set-up, and the uninterrupted run must have sorted there too to stay bit for bit the same.
+    """
+    divisors = [d for d in range(min(dump_every, 50), dump_every + 1) if dump_every % d == 0]
+    return min(divisors, key=lambda d: (abs(math.log(d / SORT_EVERY)), -d))
 
 
 @dataclass
@@ -121,6 +138,7 @@ class _FrameActions(ChunkActions):
         self.rank0, self.first, self.extra, self.progress = rank0, first, extra, progress
         self.explain, self.unstable, self.stopped = explain, unstable, stopped
         self.guarded = False
+        self.continues = False  # whether LAMMPS's state is its last run's, untouched since
 
     def before_run(self, loop, k, end):
         if self.e0 is not None and not self.guarded and math.isfinite(self.threshold):
@@ -128,6 +146,13 @@ class _FrameActions(ChunkActions):
                 "e_self": self.e_self, "e0": self.e0, "threshold": self.threshold,
                 "check_every": int(self.dump_every)}))
             self.guarded = True
+            self.continues = False  # a new fix: LAMMPS must set up again
+
+    def run_keywords(self, loop, k):
+        # LAMMPS wrote the last frame's restart file in its run, where it rebuilt the neighbour
+        # lists and sorted as a resumed run's set-up does (free_expansion.in): set-ups at the
+        # frames would only evaluate the forces again (about 1.4 steps each, issue 17)
+        return " pre no" if self.continues else ""
 
     def failure(self, loop, step, end):
         if step != end and loop.stop_requested():
@@ -158,7 +183,12 @@ class _FrameActions(ChunkActions):
         vel = s.atoms_by_id("v")
         rec["ke"].append(0.5 * self.m * float(np.sum(vel * vel)))
         restart = CHECKPOINT_RESTARTS[frame % 2]
-        s.command(f"write_restart {restart}")
+        if step == 0:  # run 0: LAMMPS writes restart files in runs only, on the frames' steps
+            s.command(f"write_restart {restart}")  # (which sets up again: pbc, exchange)
+        # a triclinic cell's positions go through box units at every set-up and rebuild, which
+        # is not idempotent in the last bit: a resumed run's set-up does it once more than the
+        # uninterrupted run did, unless that run sets up at every frame as well
+        self.continues = step > 0 and not self.tilt
         positions = None
         if self.tilt:  # the positions read_restart would round-trip (set_positions)
             positions = restart.replace(".restart", ".x.npz")
@@ -182,10 +212,13 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
                        binary_frames: bool = False, check_table: bool = True) -> LammpsRecord:
     """Run the Lucy MD with velocity Verlet and dump ``frames`` frames, ``dump_every`` steps apart.
 
-    Each frame interval is one LAMMPS ``run`` (with its set-up), followed by a checkpoint (a
-    restart file and ``checkpoint.json`` with the thermo so far), so an interrupted run resumes
-    from its last frame and, being the same sequence of runs, reproduces the uninterrupted one
-    bit for bit.
+    Each frame interval is one LAMMPS ``run``, the first with its set-up and the others going on
+    without one (``pre no``) as one long run would; LAMMPS writes each frame's restart file in
+    the run, with the neighbour lists rebuilt and the atoms sorted on that step, and
+    ``checkpoint.json`` (the thermo so far) follows, so an interrupted run resumes from its last
+    frame and, its set-up doing what the uninterrupted run did on that step, reproduces it bit
+    for bit (``lammps_inputs/free_expansion.in``). A triclinic cell (``tilt``) sets up at every
+    frame: its set-ups change positions in the last bit, so a resumed run's must have a twin.
 
     Parameters
     ----------
@@ -287,7 +320,11 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
         (run_dir / FRAMES_DIR).mkdir(exist_ok=True)
     at = 1 if resume else 0  # OpenMP first (after the resume note): suffix before the styles
     lines[at:at] = omp_commands(threads)
-    lines += fill_template("free_expansion", {"skin": skin, "dt": dt, "dump_every": dump_every})
+    inrun = max(first, 1)  # the first frame whose restart file LAMMPS writes in this session
+    lines += fill_template("free_expansion", {
+        "skin": skin, "dt": dt, "dump_every": dump_every, "sort_every": sort_interval(dump_every),
+        "restart_first": CHECKPOINT_RESTARTS[inrun % 2],
+        "restart_second": CHECKPOINT_RESTARTS[(inrun + 1) % 2]})
     delay = ckpt["checkpoint_step"] + 1 if resume else 0
     lines += (fill_template("dump_frames", {"dump_every": dump_every, "dump_delay": delay})
               if binary_frames else
@@ -304,6 +341,10 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
             lines += fill_template("mpi", {"check_every": max(1, min(int(dump_every), 10))})
         try:
             s.shared_commands(lines)
+            if ckpt is not None and s.lmp.extract_global("ntimestep") != ckpt["checkpoint_step"]:
+                raise LammpsError(f"{ckpt['restart_file']} holds step "
+                                  f"{s.lmp.extract_global('ntimestep')}, not the checkpoint's "
+                                  f"{ckpt['checkpoint_step']}: the checkpoint cannot be resumed")
             if ckpt is not None and ckpt.get("positions_file"):
                 with np.load(run_dir / ckpt["positions_file"]) as z:
                     s.set_positions(z["x"])

@@ -29,13 +29,19 @@ class ChunkActions:
     """What a scene does around the loop's chunks; every method may be left as it is here.
 
     The loop calls, for each chunk ``k`` ending at step ``end``: :meth:`before_run`, the LAMMPS
-    ``run``, :meth:`failure` (an exception if an invariant failed), then, if LAMMPS stopped early
+    ``run`` (with :meth:`run_keywords`), :meth:`failure` (an exception if an invariant failed), then, if LAMMPS stopped early
     without a failure, :meth:`interrupted`; otherwise :meth:`after_chunk`, and a last check for a
     signal that arrived meanwhile.
     """
 
     def before_run(self, loop: "ChunkLoop", k: int, end: int) -> None:
         """Commands to give before chunk ``k`` (a guard once its reference is known, ...)."""
+
+    def run_keywords(self, loop: "ChunkLoop", k: int) -> str:
+        """Keywords of chunk ``k``'s ``run`` command after its length: ``""`` (LAMMPS's set-up:
+        sort, neighbour lists, forces) or ``" pre no"`` where nothing changed since the last
+        chunk, which then goes on as one run would (LAMMPS's first run sets up regardless)."""
+        return ""
 
     def explain(self, exc: LammpsError) -> LammpsError:
         """A LAMMPS error of a chunk, with what to change added."""
@@ -131,11 +137,12 @@ class ChunkLoop:
             if not self.collective and self.stop is not None and self.stop.requested:
                 raise actions.interrupted(self, self.done)  # a signal before LAMMPS was told
             actions.before_run(self, k, end)
+            line = f"run {int(end - self.done)}{actions.run_keywords(self, k)}"
             tic = time.perf_counter()
             try:
                 self._set_running(True)
                 self._sync_stop()
-                s.command(f"run {int(end - self.done)}")
+                s.command(line)
             except LammpsError as exc:
                 raise actions.explain(exc) from None
             finally:

@@ -1,3 +1,4 @@
+import json
 import math
 
 import numpy as np
@@ -6,8 +7,9 @@ import pytest
 from pyspam.analysis import frame_quantities
 from pyspam.errors import LammpsError, ParameterError
 from pyspam.kernels import Lucy
-from pyspam.lammps_engine import (DUMP_FILE, INPUT_FILE, LOG_FILE, fill_template,
-                                  run_free_expansion)
+from pyspam.lammps_engine import (CHECKPOINT_FILE, CHECKPOINT_RESTARTS, DUMP_FILE, INPUT_FILE,
+                                  LOG_FILE, fill_template, load_lammps, run_free_expansion,
+                                  sort_interval)
 from pyspam.scenes import FreeExpansion
 from pyspam.pair_spec import TableSpec
 
@@ -113,7 +115,8 @@ def test_energy_guard_stops_unstable_run(tmp_path):
 
 
 def test_template_takes_only_numbers_and_words():
-    good = {"skin": 1.0, "dt": 0.05, "dump_every": 5}
+    good = {"skin": 1.0, "dt": 0.05, "dump_every": 5, "sort_every": 5,
+            "restart_first": "checkpoint-b.restart", "restart_second": "checkpoint-a.restart"}
     lines = fill_template("free_expansion", good)
     assert "timestep        0.050000000000000003" in lines
     dump = {"dump_every": 5, "dump_file": "t.dump", "append": "no", "dump_delay": 0}
@@ -151,3 +154,43 @@ def test_lepton_and_table_agree(tmp_path):
     assert abs(pet - pel) < n_pairs * err["table_energy_error"] * table.energy_max
     assert np.max(np.abs(ft - fl)) > 0  # they are different evaluations
     np.testing.assert_allclose(fl.sum(axis=0), 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("every, sort", [(128, 128), (62, 62), (300, 100), (5000, 100),
+                                         (150, 75), (1009, 1009), (7, 7)])
+def test_sort_interval_divides_the_frame_interval(every, sort):
+    """The frames' steps are sort steps (a resumed run's set-up sorts), about 100 steps apart."""
+    assert sort_interval(every) == sort and every % sort == 0
+
+
+def test_frames_go_on_without_set_ups_and_each_checkpoint_holds_its_step(tmp_path):
+    """After the guard's chunk the frames' runs go on without LAMMPS's set-up (``pre no``), and
+    the checkpoint names the restart file LAMMPS wrote on the last frame's step (read back)."""
+    scene = FreeExpansion(side=8)
+    st = scene.initial_state()
+    run(tmp_path, st.x, st.v, st.box_lo, st.box_hi, dump_every=7, frames=4)
+    lines = (tmp_path / INPUT_FILE).read_text().splitlines()
+    assert [c for c in lines if c.startswith("run ")] == ["run 0", "run 7", "run 7 pre no",
+                                                          "run 7 pre no"]
+    assert "atom_modify     sort 7 0.0" in lines
+    ckpt = json.loads((tmp_path / CHECKPOINT_FILE).read_text())
+    assert ckpt["frame"] == 3 and ckpt["restart_file"] == CHECKPOINT_RESTARTS[1]
+    for name, step in zip(CHECKPOINT_RESTARTS, (14, 21)):  # frames 2 and 3, alternating
+        lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+        lmp.command(f"read_restart {tmp_path / name}")
+        assert lmp.extract_global("ntimestep") == step, name
+        lmp.close()
+
+
+def test_a_checkpoint_whose_restart_file_holds_another_step_is_refused(tmp_path):
+    scene = FreeExpansion(side=8)
+    st = scene.initial_state()
+    run(tmp_path, st.x, st.v, st.box_lo, st.box_hi, dump_every=7, frames=4)
+    path = tmp_path / CHECKPOINT_FILE
+    ckpt = json.loads(path.read_text())
+    ckpt.update(frame=1, checkpoint_step=7, **{k: ckpt[k][:2] for k in ("step", "pe", "ke",
+                                                                         "press")})
+    path.write_text(json.dumps(ckpt))  # frame 1's checkpoint, naming frame 3's restart file
+    with pytest.raises(LammpsError, match="holds step 21, not the checkpoint's 7"):
+        run_free_expansion(tmp_path, st.x, st.v, st.box_lo, st.box_hi, pair=TableSpec(Lucy(6.0)),
+                           dt=0.05, dump_every=7, frames=4, resume=True)
