@@ -1,6 +1,7 @@
 """Compare two run directories for issue 17's "nothing lost": every dataset of ``series`` in
 ``results.h5`` bit for bit, every attribute that is physics (not a wall time, version, command
-line or path), and the dump's bytes. Prints what differs; exit status 1 if anything does.
+line or path), and the dump's bytes. Prints what differs (a series: by how much, against its
+largest value, and from which frame); exit status 1 if anything does.
 
 Usage::
 
@@ -29,6 +30,18 @@ def digest(path: Path) -> str:
     return h.hexdigest()
 
 
+def _how_much(x, y) -> str:
+    """By how much two series of one shape differ: the largest difference against the largest
+    value of the base series, and the first frame that differs."""
+    if x.shape != y.shape or x.dtype.kind != "f" or y.dtype.kind != "f":
+        return ""
+    d = np.abs(x.astype(float) - y.astype(float))
+    differ = ~((x == y) | (np.isnan(x) & np.isnan(y)))
+    scale = np.nanmax(np.abs(x)) if np.any(np.isfinite(x)) else 1.0
+    first = int(np.argmax(differ.reshape(len(x), -1).any(axis=1))) if x.ndim else 0
+    return f" by up to {np.nanmax(d) / (scale or 1.0):.1e} of its largest value, from frame {first}"
+
+
 def main(argv=None) -> int:
     base, new = (Path(a) for a in (argv or sys.argv[1:]))
     bad = []
@@ -39,7 +52,7 @@ def main(argv=None) -> int:
             x, y = a["series"][k][()], b["series"][k][()]
             if x.dtype != y.dtype or x.shape != y.shape or not np.array_equal(x, y,
                                                                              equal_nan=True):
-                bad.append(f"series/{k} differs")
+                bad.append(f"series/{k} differs" + _how_much(x, y))
             if dict(a["series"][k].attrs) != dict(b["series"][k].attrs):
                 bad.append(f"series/{k} attributes differ")
         keys = {k for k in set(a.attrs) | set(b.attrs) if not k.startswith(SKIP) and k not in SKIP_NAMES}

@@ -13,9 +13,11 @@ medians and ranges. Extra settings (``--setting skin=0.5`` ...) are not taken: t
 pipeline as a user runs it.
 
 ``--compare DIR`` adds, to every round, the same ``pyspam expand`` run from another checkout
-(``PYTHONPATH=DIR``; for instance ``git worktree add /tmp/perf_base <commit>``), so that a change
-is measured against the code before it under the same load: each round is then pyspam, the
-other checkout, bare.
+with its own virtual environment (``DIR/.venv/bin/pyspam``; for instance ``git worktree add
+/tmp/perf_base <commit> && python3 -m venv /tmp/perf_base/.venv && /tmp/perf_base/.venv/bin/pip
+install -e /tmp/perf_base``: ``PYTHONPATH=DIR`` would give the other code this checkout's LAMMPS
+templates, which an editable install maps), so that a change is measured against the code
+before it under the same load: each round is then pyspam, the other checkout, bare.
 
 pyspam's modules are compiled to bytecode first (``compileall``), as Python does on the first
 import unless ``PYTHONDONTWRITEBYTECODE`` is set, as it is on this machine.
@@ -49,7 +51,7 @@ VENV_BIN = Path(sys.executable).parent
 PYSPAM = str(VENV_BIN / "pyspam")
 
 #: in.lammps lines a bare run leaves out (outputs and checks the pipeline adds)
-DROP = re.compile(r"^(dump|dump_modify|undump|write_restart|pair_write|thermo|thermo_style|"
+DROP = re.compile(r"^(dump|dump_modify|undump|write_restart|restart|pair_write|thermo|thermo_style|"
                   r"thermo_modify|fix\s+guard|variable\s+(e_drift|unstable))\b")
 RUN = re.compile(r"^run\s+(\d+)")
 
@@ -104,10 +106,13 @@ def main(argv=None) -> int:
     p.add_argument("--large", action="store_true", help="N = 65536 (side 256)")
     p.add_argument("--pyspam-args", default="", help="extra arguments for pyspam expand")
     p.add_argument("--compare", default=None, metavar="DIR",
-                   help="also run pyspam from this checkout (PYTHONPATH) in every round")
+                   help="also run DIR/.venv/bin/pyspam (another checkout) in every round")
     p.add_argument("--json", default=None)
     p.add_argument("--keep", default=None, help="keep the work directory here")
     args = p.parse_args(argv)
+    if args.compare and not (Path(args.compare) / ".venv/bin/pyspam").exists():
+        p.error(f"--compare: {args.compare}/.venv/bin/pyspam does not exist (give the checkout "
+                "a virtual environment of its own, with pip install -e)")
     side = args.side or (256 if args.large else None)
     extra = (["--side", str(side)] if side else []) + \
         (["--t-end", repr(args.t_end)] if args.t_end is not None else []) + \
@@ -126,9 +131,9 @@ def main(argv=None) -> int:
 
     def pyspam_run(tag, checkout=None):
         out = work / f"run-{tag}"
-        run_env = env if checkout is None else dict(env, PYTHONPATH=str(Path(checkout).resolve()))
-        return timed([PYSPAM, "expand", "--quiet", "--out", str(out), "--force", *extra],
-                     cwd=work, env=run_env), out
+        exe = PYSPAM if checkout is None else str(Path(checkout).resolve() / ".venv/bin/pyspam")
+        return timed([exe, "expand", "--quiet", "--out", str(out), "--force", *extra],
+                     cwd=work, env=env), out
 
     # the warm-up pyspam run also gives the in.lammps the bare run replays
     warm, out = pyspam_run("warm")
