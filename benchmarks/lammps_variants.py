@@ -5,8 +5,10 @@ without outputs and checks, one ``run``) in a fresh process per variant, plus on
 ``chunks`` (``run 0`` then 40 runs of 128 steps, each with its set-up, as the pipeline's frames),
 ``dump`` (the text dump at %.17g every 128 steps), ``restart`` (with chunks: a restart file after
 each), ``pairwrite`` (the table check), ``guard`` (the energy guard, fix halt every 10 steps),
-``keguard`` (a guard on the kinetic energy alone, every 10 steps), and ``all`` (chunks, dump,
-thermo, restart files and the per-frame velocity gather, as the pipeline). Variants run
+``keguard`` (a guard on the kinetic energy alone, every 10 steps), ``all`` (chunks, dump,
+thermo, restart files and the per-frame velocity gather, as the pipeline until session 10), and
+``inrun`` (the pipeline's chunks since session 10: ``run 0``, ``run 128``, then runs of 128 steps
+without a set-up, ``pre no``, LAMMPS writing a restart file in the run every 128 steps). Variants run
 interleaved, ``--repeats`` rounds; LAMMPS's own loop time (in-process ``perf_counter`` around the
 run commands) and the sum of its Pair and Output times from the log are printed, and the 1-minute
 load before each.
@@ -69,11 +71,17 @@ if v in ("chunks", "restart", "all"):
             ids = np.array(lmp.numpy.extract_atom("id")[:n])
             vel = np.array(lmp.numpy.extract_atom("v")[:n, :2])[np.argsort(ids)]
             lmp.get_thermo("pe"), lmp.get_thermo("ke")
+elif v == "inrun":
+    lmp.command("restart 128 r1.restart r0.restart")
+    lmp.command("run 0")
+    lmp.command("write_restart r0.restart")
+    for k in range(steps // 128):
+        lmp.command("run 128" + (" pre no" if k else ""))
 else:
     lmp.command(f"run {steps}")
 print(time.perf_counter() - t0)
 """
-VARIANTS = ("one", "chunks", "dump", "restart", "pairwrite", "guard", "keguard", "all")
+VARIANTS = ("one", "chunks", "dump", "restart", "pairwrite", "guard", "keguard", "all", "inrun")
 PART = re.compile(r"^(Pair|Output)\s*\|\s*[0-9.eE+-]+\s*\|\s*([0-9.eE+-]+)", re.M)
 
 
