@@ -5,10 +5,10 @@ without outputs and checks, one ``run``) in a fresh process per variant, plus on
 ``chunks`` (``run 0`` then 40 runs of 128 steps, each with its set-up, as the pipeline's frames),
 ``dump`` (the text dump at %.17g every 128 steps), ``restart`` (with chunks: a restart file after
 each), ``pairwrite`` (the table check), ``guard`` (the energy guard, fix halt every 10 steps),
-``keguard`` (a guard on the kinetic energy alone, every 10 steps), ``all`` (chunks, dump,
-thermo, restart files and the per-frame velocity gather, as the pipeline until session 10), and
-``inrun`` (the pipeline's chunks since session 10: ``run 0``, ``run 128``, then runs of 128 steps
-without a set-up, ``pre no``, LAMMPS writing a restart file in the run every 128 steps). Variants run
+``keguard`` (a guard on the kinetic energy alone, every 10 steps), ``all`` (chunks, dump, thermo,
+restart files and the per-frame velocity gather, as the pipeline until session 10), and ``inrun``
+(the pipeline's chunks since session 10: ``run 0``, ``run 128``, then runs of 128 steps without a
+set-up, ``pre no``, LAMMPS writing a restart file in the run every 128 steps). Variants run
 interleaved, ``--repeats`` rounds; LAMMPS's own loop time (in-process ``perf_counter`` around the
 run commands) and the sum of its Pair and Output times from the log are printed, and the 1-minute
 load before each.

@@ -48,8 +48,7 @@ from .pair_spec import EamSpec, LeptonSpec, TableSpec
 #: the runs here, and the session layer's names that callers have always imported from here
 __all__ = ["LammpsRecord", "run_free_expansion", "lammps_forces", "sample_trajectory",
            "CHECKPOINT_FILE", "CHECKPOINT_RESTARTS", "SORT_EVERY", "sort_interval", "BALANCE",
-           "BALANCE_EVERY",
-           "BALANCE_THRESHOLD", "DATA_FILE", "DUMP_FILE", "DUMP_PART", "INPUT_FILE", "LOG_FILE",
+           "BALANCE_EVERY", "BALANCE_THRESHOLD", "DATA_FILE", "DUMP_FILE", "DUMP_PART", "INPUT_FILE", "LOG_FILE",
            "SHARED_INPUT", "LammpsSession", "balance_commands", "check_close_pairs",
            "fill_template", "finalize_dump", "lammps_version", "load_lammps", "mpi_world",
            "omp_commands", "reopen_dump", "setup_commands", "write_data_file"]

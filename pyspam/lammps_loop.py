@@ -29,9 +29,9 @@ class ChunkActions:
     """What a scene does around the loop's chunks; every method may be left as it is here.
 
     The loop calls, for each chunk ``k`` ending at step ``end``: :meth:`before_run`, the LAMMPS
-    ``run`` (with :meth:`run_keywords`), :meth:`failure` (an exception if an invariant failed), then, if LAMMPS stopped early
-    without a failure, :meth:`interrupted`; otherwise :meth:`after_chunk`, and a last check for a
-    signal that arrived meanwhile.
+    ``run`` (with :meth:`run_keywords`), :meth:`failure` (an exception if an invariant failed),
+    then, if LAMMPS stopped early without a failure, :meth:`interrupted`; otherwise
+    :meth:`after_chunk`, and a last check for a signal that arrived meanwhile.
     """
 
     def before_run(self, loop: "ChunkLoop", k: int, end: int) -> None:

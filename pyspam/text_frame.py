@@ -1,18 +1,18 @@
 """Engine layer: a frame of the text dump formatted as LAMMPS formats it, compiled (numba).
 
-The text dump holds every coordinate and velocity at ``%.17g``, the shortest ``printf`` format
-that gives back the double exactly. Formatting it was the analysis process's largest cost: 47-68
-ms a frame at N = 16384 through LAMMPS's own ``write_dump`` (C's ``printf``), against 42 ms for
-the frame's whole SPAM analysis, and on two cores taken by LAMMPS's threads or ranks that time is
-taken from the MD (issue 17). :func:`format_frame` writes the same bytes in a fifth of that (10
-ms against 50 ms a frame, ``benchmarks/text_dump_cost.py``; 0.22-0.25 s against 1.45-1.55 s for
-Python's ``%`` on 2.4 million doubles, ``benchmarks/RESULTS.md`` "Session 8"), with integer
-arithmetic: a double ``x = m 2^e`` is ``m 5^s 2^(e+s)`` times ``10^-s``; with ``s <= 27`` the
-product ``m 5^s`` fits in 128 bits (two 64-bit words), and its shift by ``e + s`` bits, rounded half to
-even, is ``x 10^s`` rounded to 17 digits, exactly what a correctly rounded ``printf`` prints (as
-glibc's and Python's ``'%.17g' % x`` both are). The digits are then laid out by ``%g``'s rules
-(C11 7.21.6.1): exponent form when the decimal exponent is below -4 or at least 17, trailing
-zeros removed, at least two exponent digits.
+The text dump holds every coordinate and velocity at ``%.17g``, the shortest ``printf`` format that
+gives back the double exactly. Formatting it was the analysis process's largest cost: 47-68 ms a
+frame at N = 16384 through LAMMPS's own ``write_dump`` (C's ``printf``), against 42 ms for the
+frame's whole SPAM analysis, and on two cores taken by LAMMPS's threads or ranks that time is taken
+from the MD (issue 17). :func:`format_frame` writes the same bytes in a fifth of that (10 ms against
+50 ms a frame, ``benchmarks/text_dump_cost.py``; 0.22-0.25 s against 1.45-1.55 s for Python's ``%``
+on 2.4 million doubles, ``benchmarks/RESULTS.md`` "Session 8"), with integer arithmetic: a double
+``x = m 2^e`` is ``m 5^s 2^(e+s)`` times ``10^-s``; with ``s <= 27`` the product ``m 5^s`` fits in
+128 bits (two 64-bit words), and its shift by ``e + s`` bits, rounded half to even, is ``x 10^s``
+rounded to 17 digits, exactly what a correctly rounded ``printf`` prints (as glibc's and Python's
+``'%.17g' % x`` both are). The digits are then laid out by ``%g``'s rules (C11 7.21.6.1): exponent
+form when the decimal exponent is below -4 or at least 17, trailing zeros removed, at least two
+exponent digits.
 
 Values outside ``1e-11 <= |x| < 1e17`` (and zeros, which are exact) are rare in a dump of the
 free expansion; a frame holding one is formatted by Python's ``%`` instead, which gives the same
