@@ -340,10 +340,11 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
             lines += fill_template("mpi", {"check_every": max(1, min(int(dump_every), 10))})
         try:
             s.shared_commands(lines)
-            if ckpt is not None and s.lmp.extract_global("ntimestep") != ckpt["checkpoint_step"]:
-                raise LammpsError(f"{ckpt['restart_file']} holds step "
-                                  f"{s.lmp.extract_global('ntimestep')}, not the checkpoint's "
-                                  f"{ckpt['checkpoint_step']}: the checkpoint cannot be resumed")
+            held = s.lmp.extract_global("ntimestep")
+            if ckpt is not None and held != ckpt["checkpoint_step"]:
+                raise LammpsError(f"{ckpt['restart_file']} holds step {held}, not the "
+                                  f"checkpoint's {ckpt['checkpoint_step']}: the checkpoint "
+                                  "cannot be resumed")
             if ckpt is not None and ckpt.get("positions_file"):
                 with np.load(run_dir / ckpt["positions_file"]) as z:
                     s.set_positions(z["x"])
