@@ -49,13 +49,6 @@ VENV_BIN = Path(sys.executable).parent
 SPIN = "while True:\n    pass\n"
 
 
-def load_mpi() -> None:
-    import ctypes
-    import importlib.metadata
-    for f in importlib.metadata.files("mpich") or ():
-        if str(f).endswith("libmpi.so.12"):
-            ctypes.CDLL(str(f.locate()), mode=ctypes.RTLD_GLOBAL)
-
 
 def start_companion(kind: str, run_dir: Path | None, tmp: Path, cpu: int | None):
     if kind == "none":
@@ -105,8 +98,9 @@ def main(argv=None) -> int:
     cpus = os.sched_getaffinity(0)
     cpu_md, cpu_other = sorted(cpus)[:2]
     os.environ["OMP_NUM_THREADS"] = "1"
-    load_mpi()
-    from lammps import lammps
+    from pyspam.lammps_session import load_lammps  # the LAMMPS class, its MPI library loaded
+
+    lammps = load_lammps()
 
     bare = Path(args.bare_dir)
     lines = (bare / "bare.in").read_text().splitlines()

@@ -32,13 +32,6 @@ from pathlib import Path
 RUN = re.compile(r"^run\s+(\d+)")
 
 
-def load_mpi() -> None:
-    import ctypes
-    import importlib.metadata
-    for f in importlib.metadata.files("mpich") or ():
-        if str(f).endswith("libmpi.so.12"):
-            ctypes.CDLL(str(f.locate()), mode=ctypes.RTLD_GLOBAL)
-
 
 def pipeline_setup(in_lammps: Path) -> tuple[list[str], int, int]:
     """The run's commands up to its first chunk, the chunk length and the number of chunks."""
@@ -56,8 +49,9 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
     os.environ["OMP_NUM_THREADS"] = "1"
-    load_mpi()
-    from lammps import lammps
+    from pyspam.lammps_session import load_lammps  # the LAMMPS class, its MPI library loaded
+
+    lammps = load_lammps()
 
     bare_lines = (args.keep_dir / "bare" / "bare.in").read_text().splitlines()
     bare_lines.pop()  # the one run command
