@@ -49,7 +49,6 @@ VENV_BIN = Path(sys.executable).parent
 SPIN = "while True:\n    pass\n"
 
 
-
 def start_companion(kind: str, run_dir: Path | None, tmp: Path, cpu: int | None):
     if kind == "none":
         return None
@@ -93,9 +92,9 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if {"analyze", "bind"} & set(args.companions) and args.run is None:
         p.error("--run: the analyze and bind companions need a finished run directory")
-    if len(os.sched_getaffinity(0)) < 2:
-        p.error("needs two cores")
     cpus = os.sched_getaffinity(0)
+    if len(cpus) < 2:
+        p.error("needs two cores")
     cpu_md, cpu_other = sorted(cpus)[:2]
     os.environ["OMP_NUM_THREADS"] = "1"
     from pyspam.lammps_session import load_lammps  # the LAMMPS class, its MPI library loaded

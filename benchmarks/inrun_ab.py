@@ -32,7 +32,6 @@ from pathlib import Path
 RUN = re.compile(r"^run\s+(\d+)")
 
 
-
 def pipeline_setup(in_lammps: Path) -> tuple[list[str], int, int]:
     """The run's commands up to its first chunk, the chunk length and the number of chunks."""
     lines = [ln for ln in in_lammps.read_text().splitlines() if ln.strip()
