@@ -27,16 +27,23 @@ idle. It stays in the pipeline's session: Linux's autogroups (``kernel.sched_aut
 on here) schedule each session as one group, and a worker in a session of its own got, as its
 group's share, half the machine against LAMMPS's threads whatever its policy (measured: 45-55%
 of a core beside ``--threads 2``).
+
+A run that ends well hands its worker back (:func:`release`): the next run of the same process
+takes it (:func:`take`) with its imports paid, as a reusable executor keeps its workers (joblib's
+loky); one kept worker at most, ended after :data:`IDLE_SECONDS` without a run or when the
+process exits. A run that fails ends its worker.
 """
 
 from __future__ import annotations
 
+import atexit
 import os
 import pickle
 import signal
 import subprocess
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 from .errors import PyspamError
@@ -94,7 +101,9 @@ class ConcurrentAnalysis:
 
     def __init__(self):
         self._err = tempfile.TemporaryFile()
+        self._timer = None
         self.ready = 0
+        self._between_runs = True  # waiting for a run's first message: it may serve one
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "pyspam.analysis_worker"], stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, stderr=self._err, env=_worker_env(), process_group=0)
@@ -103,6 +112,7 @@ class ConcurrentAnalysis:
         """Ask for ``scene.initial_state()``, computed here while the pipeline loads LAMMPS (the
         block's needs numba's density sums: importing numba and loading its compiled kernels
         is most of a second, which the pipeline's own process then never pays)."""
+        self._between_runs = False
         self._send(("state", scene))
 
     def state(self):
@@ -129,6 +139,8 @@ class ConcurrentAnalysis:
             convert = {**convert, "run_dir": str(Path(convert["run_dir"]).resolve())}
         if table is not None:
             table = {**table, "run_dir": str(Path(table["run_dir"]).resolve())}
+        self._between_runs = False
+        self.ready = 0
         self._send(("start", {"dump": str(Path(dump).resolve()),
                               "final": str(Path(final).resolve()), "dt": dt, "kernel": kernel,
                               "m": m, "eos": eos, "grid": grid, "tau": tau,
@@ -188,6 +200,7 @@ class ConcurrentAnalysis:
                               "plot_path": str(Path(plot_path).resolve()), "title": title,
                               "n": n, "dim": dim}))
         self._reply()
+        self._between_runs = True  # the run is done: the worker waits for another
         return Path(path)
 
     def close(self) -> None:
@@ -217,12 +230,23 @@ class ConcurrentAnalysis:
         return self
 
     def __exit__(self, *exc):
-        self.kill() if exc[0] is not None else self.close()
+        """A run that ended well hands its worker back (:func:`release`), imports paid, for
+        the next run of this process; after a failure the worker is ended."""
+        if exc[0] is not None:
+            self.kill()
+        else:
+            release(self)
         return False
 
 
-#: a worker started before the command line was parsed (:func:`start_early`), not yet taken
-_EARLY: list[ConcurrentAnalysis] = []
+#: workers not serving a run: one started before the command line was parsed
+#: (:func:`start_early`), or one whose run has ended well (:func:`release`); :func:`take` takes
+#: them, and :data:`IDLE_SECONDS` after its release, or at this process's exit, one is ended
+_IDLE: list[ConcurrentAnalysis] = []
+_IDLE_LOCK = threading.Lock()
+#: how long a worker waits for another run before it is ended (joblib's loky executor, the
+#: ecosystem's reusable pool, waits 300 s as well): its memory is not held for good
+IDLE_SECONDS = 300.0
 
 
 def start_early() -> None:
@@ -230,18 +254,69 @@ def start_early() -> None:
     this before it builds its parser). The worker loads numba's compiled sums at once
     (:func:`_prewarm`), so its 0.4-0.5 s of start-up overlaps the pipeline's instead of following
     the first request (issue 17). Unused, it exits when this process does (end of its input)."""
-    if not any(w.alive() for w in _EARLY):
-        _EARLY.append(ConcurrentAnalysis())
+    with _IDLE_LOCK:
+        if any(w.alive() for w in _IDLE):
+            return
+    worker = ConcurrentAnalysis()
+    with _IDLE_LOCK:
+        _IDLE.append(worker)
 
 
 def take() -> ConcurrentAnalysis:
-    """The worker :func:`start_early` started, if it is still running, or a new one."""
-    while _EARLY:
-        worker = _EARLY.pop()
-        if worker.alive():
+    """An idle worker (:data:`_IDLE`) if one is still running, or a new one."""
+    while True:
+        with _IDLE_LOCK:
+            worker = _IDLE.pop() if _IDLE else None
+        if worker is None:
+            return ConcurrentAnalysis()
+        if worker._timer is not None:
+            worker._timer.cancel()
+            worker._timer = None
+        if worker.alive() and worker._between_runs:
             return worker
         worker.close()
-    return ConcurrentAnalysis()
+
+
+def release(worker: ConcurrentAnalysis) -> None:
+    """Keep ``worker`` for the next run of this process if it is between runs and running (a
+    library caller's second run, ``pyspam bench exact``'s dozen, a test suite's hundreds: each
+    would otherwise pay a fresh worker's imports, 1.5-3 s of a core, and a short run waits for
+    them at its end); else, or if another is kept already, end it."""
+    if not (worker.alive() and worker._between_runs):
+        worker.close()
+        return
+    with _IDLE_LOCK:
+        keep = not any(w.alive() for w in _IDLE)
+        if keep:
+            worker._timer = threading.Timer(IDLE_SECONDS, _expire, (worker,))
+            worker._timer.daemon = True
+            worker._timer.start()
+            _IDLE.append(worker)
+    if not keep:
+        worker.close()
+
+
+def _expire(worker: ConcurrentAnalysis) -> None:
+    """End ``worker`` if it is still idle (its :data:`IDLE_SECONDS` are up)."""
+    with _IDLE_LOCK:
+        if worker not in _IDLE:
+            return
+        _IDLE.remove(worker)
+    worker.close()
+
+
+def _close_idle(owner: int = os.getpid()) -> None:
+    """At exit: end the idle workers (in the process that started them, not in a fork)."""
+    if os.getpid() != owner:
+        return
+    with _IDLE_LOCK:
+        workers = list(_IDLE)
+        _IDLE.clear()
+    for worker in workers:
+        worker.close()
+
+
+atexit.register(_close_idle)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -359,6 +434,15 @@ class _Follower:
             self.rows.append(self.row(ts, ts.positions, ts.velocities, self.p["kernel"],
                                       self.p["m"], self.eos, self.p["grid"]))
 
+    def close(self) -> None:
+        """Close the dump files this run's analysis holds open (the worker may serve another)."""
+        if self.text is not None:
+            self.text.__exit__(None, None, None)
+            self.text = None
+        if self.reader is not None:
+            self.reader.close()
+            self.reader = None
+
     def series(self) -> dict:
         from .series import PER_FRAME, SERIES, conclude_series
 
@@ -396,12 +480,13 @@ def idle() -> None:
         pass
 
 
-def _prepared_figure(follower):
+def _prepared_figure(follower, figures: dict):
     """The run's figure (:class:`pyspam.plots.EntropyFigure`), built and drawn once on stand-in
     data while the MD runs: the draw after the MD, which the run waits for, then finds the
     renderer's caches (fonts, the labels' mathtext, text sizes) warm: 0.11 s against
-    0.21-0.29 s fresh here (``benchmarks/figure_cost.py``). None if it cannot be built (the real
-    figure is then drawn fresh, and reports its own errors)."""
+    0.21-0.29 s fresh here (``benchmarks/figure_cost.py``). ``figures`` keeps those of earlier
+    runs by kind: one already drawn is warm, and is taken again. None if it cannot be built (the
+    real figure is then drawn fresh, and reports its own errors)."""
     import numpy as np
 
     from .plots import EntropyFigure
@@ -411,13 +496,17 @@ def _prepared_figure(follower):
     try:
         dim = int(p["kernel"].dim)
         entropies = entropies_defined(follower.eos, dim)
-        figure = EntropyFigure(entropies, p["grid"] is not None, dim)
+        key = (entropies, p["grid"] is not None, dim)
+        if key in figures:
+            return figures[key]
+        figure = EntropyFigure(*key)
         t = np.linspace(0.0, 2.0, 41)  # the default run's range, so that tick labels repeat
         s = np.linspace(-0.5, 0.6, 41) if entropies else np.full(41, np.nan)
         stand_in = {"t_over_tau": t, "S_lab": s, "S_lag": s, "S_grid": s if p["grid"] is not None
                     else np.full(41, np.nan), "E_internal": t, "K_lab": t, "K_comoving": t}
         with tempfile.TemporaryDirectory(prefix="pyspam-figure-") as tmp:
             figure.draw(stand_in, Path(tmp) / "warm-up.png", "warm-up")
+        figures[key] = figure
         return figure
     except Exception:  # only a preparation
         return None
@@ -434,6 +523,8 @@ def _draw(figure, series, path, title, n, dim):
 
 
 def main() -> int:
+    """The worker: its runs one after another (the pipeline may hand it back between runs,
+    :func:`release`), until the end of its input or an ``exit``."""
     _die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the pipeline decides when this ends
     inp, out = sys.stdin.buffer, sys.stdout.buffer
@@ -444,18 +535,29 @@ def main() -> int:
         out.flush()
 
     _prewarm()
-    try:
-        kind, params = pickle.load(inp)
-        if kind == "state":  # first of all: the pipeline waits for it
-            try:
-                reply(("state", params.initial_state()))
-            except Exception as exc:  # the pipeline computes it again and reports the error
-                reply(("error", f"{type(exc).__name__}: {exc}", 0))
+    figures: dict = {}  # the figures prepared so far, by kind: a later run's draw finds them warm
+    while True:
+        try:
             kind, params = pickle.load(inp)
-    except EOFError:
-        return 0
-    idle()  # from here on nothing waits for this process: let LAMMPS have the cores it wants
-    # the imports, paid while LAMMPS runs
+            if kind == "state":  # first of all: the pipeline waits for it
+                try:
+                    reply(("state", params.initial_state()))
+                except Exception as exc:  # the pipeline computes it again and reports the error
+                    reply(("error", f"{type(exc).__name__}: {exc}", 0))
+                kind, params = pickle.load(inp)
+        except EOFError:
+            return 0
+        if kind != "start":
+            return 0
+        idle()  # from here on nothing waits for this process: let LAMMPS have the cores it wants
+        if not _serve(params, inp, reply, figures):
+            return 0
+
+
+def _serve(params: dict, inp, reply, figures: dict) -> bool:
+    """One run's analysis (``params`` from :meth:`ConcurrentAnalysis.start`), up to its
+    results file and figure; False if the input ended or said ``exit`` before."""
+    # the imports, paid while LAMMPS runs (once: a later run finds them loaded)
     from . import analysis  # noqa: F401  (MDAnalysis, the compiled sums)
     from .results import write_results
 
@@ -466,33 +568,37 @@ def main() -> int:
             table_error = params["table"]["spec"].check(params["table"]["run_dir"])
         except Exception:  # the pipeline checks it itself, and meets the error there
             table_error = None
-    figure = _prepared_figure(follower)
-
-    while True:
-        try:
-            kind, arg = pickle.load(inp)
-        except EOFError:
-            return 0
-        if kind == "ready":
-            follower.advance(arg)
-        elif kind == "finish":
-            follower.advance(arg)
-            if follower.error is not None:
-                reply(("error", follower.error, len(follower.rows)))
-            else:
-                reply(("series", {"series": follower.series(), "table_error": table_error}))
-        elif kind == "write":
+    figure = _prepared_figure(follower, figures)
+    try:
+        while True:
             try:
-                path = write_results(arg["path"], arg["attrs"], arg["series"], force=True,
-                                     units=arg["units"])
-                _draw(figure, arg["series"], arg["plot_path"], arg["title"], arg["n"],
-                      arg["dim"])
-                reply(("written", str(path)))
-            except Exception as exc:
-                reply(("error", f"writing the results: {type(exc).__name__}: "
-                                f"{' '.join(str(exc).split())}", len(follower.rows)))
-        else:
-            return 0
+                kind, arg = pickle.load(inp)
+            except EOFError:
+                return False
+            if kind == "ready":
+                follower.advance(arg)
+            elif kind == "finish":
+                follower.advance(arg)
+                follower.close()  # the pipeline formats any frames left, in its own process
+                if follower.error is not None:
+                    reply(("error", follower.error, len(follower.rows)))
+                else:
+                    reply(("series", {"series": follower.series(), "table_error": table_error}))
+            elif kind == "write":
+                try:
+                    path = write_results(arg["path"], arg["attrs"], arg["series"], force=True,
+                                         units=arg["units"])
+                    _draw(figure, arg["series"], arg["plot_path"], arg["title"], arg["n"],
+                          arg["dim"])
+                    reply(("written", str(path)))
+                except Exception as exc:
+                    reply(("error", f"writing the results: {type(exc).__name__}: "
+                                    f"{' '.join(str(exc).split())}", len(follower.rows)))
+                return True
+            else:
+                return False
+    finally:
+        follower.close()
 
 
 if __name__ == "__main__":

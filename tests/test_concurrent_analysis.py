@@ -160,18 +160,76 @@ def test_two_ranks_over_an_old_run(tmp_path):
 def test_the_early_worker_waits_for_the_run_and_a_refused_command_touches_nothing(tmp_path):
     """``pyspam expand`` starts the analysis process before it builds its parser (issue 17); a
     command refused afterwards leaves that worker idle (no file written), and the next run takes
-    it rather than starting another."""
+    it rather than starting another, then hands it back for the run after."""
     from pyspam import analysis_worker
     from pyspam.cli import main
 
     out = tmp_path / "refused"
     assert main(["expand", "--side", "-3", "--out", str(out), "--quiet"]) == 2
     assert not out.exists()
-    early = [w for w in analysis_worker._EARLY if w.alive()]
+    early = [w for w in analysis_worker._IDLE if w.alive()]
     assert len(early) == 1
     run = expand(FreeExpansion(side=12, t_end=0.25, frames=3), tmp_path / "run")
-    assert analysis_worker._EARLY == [] and not early[0].alive()  # taken, used and ended
+    assert analysis_worker._IDLE == early and early[0].alive()  # taken, used and kept
     assert run.attrs["analysis_beside_md"] and len(run.series["step"]) == 3
+
+
+def test_a_kept_worker_serves_the_next_runs_bit_for_bit(tmp_path):
+    """A worker handed back after a run serves the next runs of the process (no second start:
+    its imports are paid) with the results, files and figure of a fresh worker's and of the
+    analysis after the MD, whatever it served before (another size, another kind of figure)."""
+    from pyspam import analysis_worker
+
+    scene = FreeExpansion(side=12, t_end=0.25, frames=5)
+    first = expand(FreeExpansion(side=10, t_end=0.2, frames=3, grid=None), tmp_path / "first")
+    assert first.attrs["analysis_beside_md"]
+    (kept,) = analysis_worker._IDLE
+    pid = kept._proc.pid
+    runs = {}
+    for name in ("again", "third"):
+        runs[name] = expand(scene, tmp_path / name)
+        assert [w._proc.pid for w in analysis_worker._IDLE] == [pid]  # the same process
+    gas = expand(FreeExpansion(side=10, t_end=0.2, frames=3, eos_name="polytrope", gamma=2.5),
+                 tmp_path / "gas")  # no entropies: the energies' figure
+    assert [w._proc.pid for w in analysis_worker._IDLE] == [pid]
+    analysis_worker._close_idle()
+    assert not kept.alive()
+    fresh = expand(scene, tmp_path / "fresh")
+    assert [w._proc.pid for w in analysis_worker._IDLE] != [pid]
+    after = expand(scene, tmp_path / "after", concurrent_analysis=False)
+    for name, run in runs.items():
+        assert run.attrs["analysis_beside_md"]
+        _same(run.series, after.series)
+        assert_identical_runs(tmp_path / name, tmp_path / "after")
+        for f in ("entropy.png", "trajectory.lammpstrj"):
+            assert (tmp_path / name / f).read_bytes() == (tmp_path / "fresh" / f).read_bytes()
+    assert gas.attrs["analysis_beside_md"] and np.all(np.isnan(gas.series["S_lag"]))
+
+
+def test_a_failed_run_ends_its_worker_and_an_idle_one_expires(tmp_path, monkeypatch):
+    """Only a run that ended well hands its worker back: one refused before it starts leaves
+    the kept worker idle, one that fails (unstable here) ends it, and the next run starts
+    another. A kept worker is ended after IDLE_SECONDS without a run."""
+    from pyspam import analysis_worker
+    from pyspam.errors import InstabilityError, OutputExistsError
+
+    scene = FreeExpansion(side=12, t_end=0.25, frames=5)
+    expand(scene, tmp_path / "ok")
+    (kept,) = analysis_worker._IDLE
+    with pytest.raises(OutputExistsError):
+        expand(scene, tmp_path / "ok")
+    assert analysis_worker._IDLE == [kept] and kept.alive()
+    with pytest.raises(InstabilityError):
+        expand(FreeExpansion(side=16, dt=3.2, frames=6), tmp_path / "unstable")
+    assert analysis_worker._IDLE == [] and not kept.alive()
+    monkeypatch.setattr(analysis_worker, "IDLE_SECONDS", 0.5)
+    expand(scene, tmp_path / "next")
+    (idle,) = analysis_worker._IDLE
+    assert idle is not kept and idle.alive()
+    t0 = time.time()
+    while idle.alive() and time.time() - t0 < 30:
+        time.sleep(0.05)
+    assert not idle.alive() and analysis_worker._IDLE == []
 
 
 def test_an_early_worker_serves_a_run_in_another_working_directory(tmp_path, monkeypatch):
