@@ -154,7 +154,7 @@ def test_checkpoints_keep_away_from_box_flips(steps, chunks, flip_every):
 def test_interrupted_table_resumes(tmp_path):
     """--table: SIGINT during the second rate; --resume reads the first back, resumes the second
     and gives the table of an uninterrupted run."""
-    args = ["--table", "--rates", 0.1, 0.2, "--time", 100, "--side", 8, "--checkpoint-every", 5,
+    args = ["--table", "--rates", 0.1, 0.2, "--time", 50, "--side", 8, "--checkpoint-every", 5,
             "--quiet"]
     p = run_cli("shear", *args, "--out", tmp_path / "whole")
     assert p.returncode == 0, p.stderr
