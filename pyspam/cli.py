@@ -61,6 +61,7 @@ EXAMPLES = {
     "pyspam shear": [
         "pyspam shear --rate 0.1                     # Table I's first row, 400 time units",
         "pyspam shear --rate 0.05 --time 100 --side 16 --out runs/eta",
+        "pyspam shear --rate 0.2 --time 20 --side 8 --t-melt 5   # a quick look",
         "pyspam shear --table --rates 0.1 0.05       # several rates, a Table I",
         "pyspam shear --resume runs/shear-eps0.1-001"],
     "pyspam lyapunov": [

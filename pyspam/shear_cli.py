@@ -25,6 +25,9 @@ def add_shear_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--dt", type=number, default=0.005, help="time step (default 0.005)")
     p.add_argument("--side", type=integer, default=32, help="N = side^2, box 2 side (default 32)")
     p.add_argument("--seed", type=integer, default=1, help="seed of the start velocities")
+    p.add_argument("--t-melt", type=number, default=Shear.t_melt, metavar="T",
+                   help=f"time of the equilibrium run that melts the lattice before the shear "
+                   f"(>= 0; default {Shear.t_melt:g})")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="run directory (default a new runs/shear-eps<EPS>-NNN)")
     p.add_argument("--force", action="store_true", help="overwrite the outputs of a previous run")
@@ -65,7 +68,7 @@ def run_shear_command(args, command_line: str = "", argv=()) -> int:
         rates = args.rates if args.rates else list(TABLE_RATES)
         for r in rates:
             check_nonnegative("rates", r)
-        base = Shear(dt=args.dt, side=args.side, seed=args.seed)
+        base = Shear(dt=args.dt, side=args.side, seed=args.seed, t_melt=args.t_melt)
         shear_table(rates, times=args.time, out=args.out, force=args.force, base=base,
                     verbose=not args.quiet, command_line=command_line,
                     checkpoint_every=args.checkpoint_every)
@@ -77,7 +80,7 @@ def run_shear_command(args, command_line: str = "", argv=()) -> int:
                              None)
     rate = check_nonnegative("rate", args.rate)
     scene = Shear(rate=rate, time=default_time(rate) if args.time is None else args.time,
-                  dt=args.dt, side=args.side, seed=args.seed)
+                  dt=args.dt, side=args.side, seed=args.seed, t_melt=args.t_melt)
     rep = shear(scene, args.out, force=args.force, dump=args.dump, verbose=not args.quiet,
                 command_line=command_line, checkpoint_every=args.checkpoint_every)
     print(f"run directory: {rep.run_dir}")

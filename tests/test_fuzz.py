@@ -159,7 +159,8 @@ def test_damaged_dumps(good_dump, tmp_path_factory, capsys, kind, seed):
 
 SHEAR_VALID = {"rate": st.floats(0.0, 0.5), "time": st.floats(0.2, 2.0),
                "dt": st.floats(0.005, 0.02), "side": st.integers(8, 9),
-               "seed": st.integers(0, 10**6), "checkpoint_every": st.floats(0.05, 3.0)}
+               "seed": st.integers(0, 10**6), "checkpoint_every": st.floats(0.05, 3.0),
+               "t_melt": st.floats(0.0, 5.0)}
 
 
 @st.composite
@@ -180,7 +181,7 @@ def test_shear_parameters(tmp_path_factory, capsys, p):
 
     try:
         scene = Shear(rate=float(p["rate"]), time=float(p["time"]), dt=float(p["dt"]),
-                      side=int(p["side"]), seed=int(p["seed"]))
+                      side=int(p["side"]), seed=int(p["seed"]), t_melt=float(p["t_melt"]))
         scene.chunks(float(p["checkpoint_every"]))
         valid = scene.steps + scene.melt_steps <= 20000
         if not valid:
@@ -190,7 +191,7 @@ def test_shear_parameters(tmp_path_factory, capsys, p):
     out = tmp_path_factory.mktemp("fuzz-shear") / "run"
     argv = ["shear", "--rate", p["rate"], "--time", p["time"], "--dt", p["dt"], "--side",
             p["side"], "--seed", p["seed"], "--checkpoint-every", p["checkpoint_every"],
-            "--quiet", "--out", out]
+            "--t-melt", p["t_melt"], "--quiet", "--out", out]
     code, stdout, err = run_main(argv, capsys)
     if valid:
         assert code == 0, (argv, err)

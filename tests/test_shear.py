@@ -238,7 +238,9 @@ def test_bad_input_on_the_command_line(tmp_path):
     for argv, name in ((("--rate", "-1"), "rate"), (("--rate", "nan"), "rate"),
                        (("--rate", "0.1", "--dt", "inf"), "dt"), (("--rate", "0.1", "--side", "5"), "side"),
                        ((), "rate"), (("--table", "--rate", "0.1"), "rate"),
-                       (("--table", "--rates", "0.1", "-0.2"), "rates")):
+                       (("--table", "--rates", "0.1", "-0.2"), "rates"),
+                       (("--rate", "0.1", "--t-melt", "-1"), "t-melt"),
+                       (("--table", "--rates", "0.1", "--t-melt", "inf"), "t-melt")):
         with pytest.raises(ParameterError) as err:
             run_shear_command(_args(*argv, "--out", str(tmp_path / "x")))
         assert err.value.name == name
@@ -251,7 +253,8 @@ def test_cli_one_line_error_exit_2(tmp_path, capsys):
     from pyspam import cli
 
     for argv, flag in ((("--rate", "-1"), "--rate"), (("--rate", "0.1", "--dt", "nan"), "--dt"),
-                       (("--rate", "0.1", "--side", "5"), "--side")):
+                       (("--rate", "0.1", "--side", "5"), "--side"),
+                       (("--rate", "0.1", "--t-melt", "-2"), "--t-melt")):
         rc = cli.main(["shear", *argv, "--out", str(tmp_path / "x")])
         err = capsys.readouterr().err
         assert rc == 2, err

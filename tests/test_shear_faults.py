@@ -20,8 +20,10 @@ from pyspam.shear import Shear
 from pyspam.shear_engine import _lammps_run, chunk_ends, fluid_start
 from pyspam.pair_spec import TableSpec
 
-#: N = 64, 30000 steps in 30 checkpointed chunks, a box flip every 2000 steps; about 5 s here
-RUN = ["--rate", 0.1, "--time", 150, "--side", 8, "--checkpoint-every", 5, "--quiet"]
+#: N = 64, a melt of 4000 steps, then 30000 steps in 30 checkpointed chunks, a box flip every
+#: 2000 steps
+RUN = ["--rate", 0.1, "--time", 150, "--side", 8, "--checkpoint-every", 5, "--t-melt", 20,
+       "--quiet"]
 
 
 def start(*args):
@@ -155,7 +157,7 @@ def test_interrupted_table_resumes(tmp_path):
     """--table: SIGINT during the second rate; --resume reads the first back, resumes the second
     and gives the table of an uninterrupted run."""
     args = ["--table", "--rates", 0.1, 0.2, "--time", 50, "--side", 8, "--checkpoint-every", 5,
-            "--quiet"]
+            "--t-melt", 10, "--quiet"]
     p = run_cli("shear", *args, "--out", tmp_path / "whole")
     assert p.returncode == 0, p.stderr
     out = tmp_path / "run"
