@@ -272,7 +272,7 @@ def take() -> ConcurrentAnalysis:
         if worker._timer is not None:
             worker._timer.cancel()
             worker._timer = None
-        if worker.alive() and worker._between_runs:
+        if worker.alive():  # kept ones are between runs (release)
             return worker
         worker.close()
 

@@ -289,9 +289,8 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     written there too) rather than after the MD; default (None) on. Even when LAMMPS's ranks or
     threads take every core the worker (on idle cycles only) helps: ``--np 2`` and ``--threads 2`` runs
     of N = 16384 to 1 tau took 17.9-19.7 s and 19.4-20.4 s with it against 19.9-20.1 s and
-    21.2-21.4 s without (benchmarks/RESULTS.md). A run that ends well keeps its worker for the
-    process's next run (:func:`pyspam.analysis_worker.release`), which then finds its imports
-    paid.
+    21.2-21.4 s without (benchmarks/RESULTS.md). A run that ends well leaves its worker, imports
+    paid, to the process's next run (:func:`pyspam.analysis_worker.release`).
 
     Examples
     --------
