@@ -26,7 +26,7 @@ def add_shear_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--side", type=integer, default=32, help="N = side^2, box 2 side (default 32)")
     p.add_argument("--seed", type=integer, default=1, help="seed of the start velocities")
     p.add_argument("--t-melt", type=number, default=Shear.t_melt, metavar="T",
-                   help=f"time of the equilibrium run that melts the lattice before the shear "
+                   help="time of the equilibrium run that melts the lattice before the shear "
                    f"(>= 0; default {Shear.t_melt:g})")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="run directory (default a new runs/shear-eps<EPS>-NNN)")
