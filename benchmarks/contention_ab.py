@@ -54,7 +54,7 @@ def start_companion(kind: str, run_dir: Path | None, tmp: Path, cpu: int | None)
         return None
 
     def place():
-        if cpu is None:  # the analysis worker's policy (pyspam.analysis_worker.idle)
+        if cpu is None:  # the analysis worker's policy (pyspam.analysis_serve.idle)
             os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
         else:
             os.sched_setaffinity(0, {cpu})

@@ -99,7 +99,7 @@ def _children(pid: int) -> list[int]:
                 cmd = (d / "cmdline").read_bytes()
             except OSError:
                 continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid and b"analysis_worker" in cmd:
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid and b"analysis_serve" in cmd:
                 found.append(int(d.name))
     return found
 
