@@ -24,7 +24,7 @@ def main(argv=None) -> int:
     p.add_argument("--rounds", type=int, default=4)
     args = p.parse_args(argv)
     from pyspam.analysis import default_eos
-    from pyspam.analysis_worker import _draw, _prepared_figure
+    from pyspam.analysis_serve import _draw, _prepared_figure
     from pyspam.kernels import Lucy
     from pyspam.plots import plot_entropy
     from pyspam.results import read_results
@@ -39,7 +39,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="pyspam-figure-") as tmp:
         plot_entropy(series, Path(tmp) / "first.png", "first", n=int(attrs["N"]))  # fonts
         for _ in range(args.rounds):
-            figure = _prepared_figure(Follower)
+            figure = _prepared_figure(Follower, {})  # a new one each round
             t0 = time.perf_counter()
             _draw(figure, series, Path(tmp) / "again.png", "a title", int(attrs["N"]), 2)
             t1 = time.perf_counter()
