@@ -6,18 +6,30 @@ against a fresh Python that loads the LAMMPS module (with the MPI library it lin
 step it cannot do without) and runs that very run's own ``in.lammps`` with the dump, the restart
 files, ``pair_write``, the energy guard and the thermo output removed and all its ``run``
 commands merged into one. Both are timed from outside, start to exit (``time.perf_counter``
-around ``subprocess.run``). One warm-up pair, then ``--pairs`` alternating pairs (pyspam first,
-then bare); the machine's 1-minute load (``os.getloadavg``) is recorded before and after each
-process. The ratio is taken pair by pair (pyspam / bare of the same pair); the table gives
-medians and ranges. Extra settings (``--setting skin=0.5`` ...) are not taken: this measures the
-pipeline as a user runs it.
+around ``subprocess.run``). One warm-up pair, then ``--pairs`` rounds, each running every
+contestant once in an order drawn at random (``--seed``), so that a drift of the machine falls on
+all alike (until session 13 pyspam always went first); the machine's 1-minute load
+(``os.getloadavg``) is recorded before and after each process. The ratio is taken pair by pair (pyspam / bare of the
+same pair); the table gives medians and ranges. Each process's LAMMPS loop times (the sum of
+the ``Loop time`` lines of its ``log.lammps``) split its wall time in two: the MD loop, whose
+ratio holds the machine's noise and the analysis's share of the cores, and the rest (start-up,
+set-up, the time after the MD), whose difference, pyspam's minus bare's, is the pipeline's fixed
+cost, hardly touched by the noise of the loop. Extra settings (``--setting skin=0.5`` ...) are
+not taken: this measures the pipeline as a user runs it.
+
+``--also after`` adds to every round ``pyspam expand`` with the analysis after the MD (the API's
+``concurrent_analysis=False``; the command still starts its analysis process, which then waits
+unused), so that the analysis process's share of the machine can be told from the rest;
+``--also replay`` adds bare LAMMPS running the run's own ``in.lammps`` as the pipeline issued it
+(its 41 chunks, binary frames, restart files, guard and thermo output), so that what the
+pipeline's LAMMPS commands cost can be told from what its Python process costs.
 
 ``--compare DIR`` adds, to every round, the same ``pyspam expand`` run from another checkout
 with its own virtual environment (``DIR/.venv/bin/pyspam``; for instance ``git worktree add
 /tmp/perf_base <commit> && python3 -m venv /tmp/perf_base/.venv && /tmp/perf_base/.venv/bin/pip
 install -e /tmp/perf_base``: ``PYTHONPATH=DIR`` would give the other code this checkout's LAMMPS
 templates, which an editable install maps), so that a change is measured against the code
-before it under the same load: each round is then pyspam, the other checkout, bare.
+before it under the same load.
 
 pyspam's modules are compiled to bytecode first (``compileall``), as Python does on the first
 import unless ``PYTHONDONTWRITEBYTECODE`` is set, as it is on this machine.
@@ -37,6 +49,7 @@ import argparse
 import compileall
 import json
 import os
+import random
 import re
 import shlex
 import shutil
@@ -54,6 +67,10 @@ PYSPAM = str(VENV_BIN / "pyspam")
 DROP = re.compile(r"^(dump|dump_modify|undump|write_restart|restart|pair_write|thermo|thermo_style|"
                   r"thermo_modify|fix\s+guard|variable\s+(e_drift|unstable))\b")
 RUN = re.compile(r"^run\s+(\d+)")
+#: ``pyspam`` with the analysis after the MD (``--also after``)
+AFTER = ("import functools, sys\nimport pyspam.cli, pyspam.runs\n"
+         "pyspam.runs.expand = functools.partial(pyspam.runs.expand, concurrent_analysis=False)\n"
+         "sys.exit(pyspam.cli.main(sys.argv[1:]))\n")
 
 BARE = r"""
 import ctypes, importlib.metadata, sys
@@ -61,8 +78,8 @@ for f in importlib.metadata.files("mpich") or ():
     if str(f).endswith("libmpi.so.12"):
         ctypes.CDLL(str(f.locate()), mode=ctypes.RTLD_GLOBAL)
 from lammps import lammps
-lmp = lammps(cmdargs=["-screen", "none", "-nocite"])
-lmp.file("bare.in")
+lmp = lammps(cmdargs=["-screen", "none", "-nocite", "-log", sys.argv[2]])
+lmp.file(sys.argv[1])
 lmp.close()
 """
 
@@ -80,6 +97,14 @@ def bare_input(in_lammps: str) -> str:
             continue
         lines.append(s)
     return "\n".join(lines + [f"run {steps}"]) + "\n"
+
+
+LOOP = re.compile(r"^Loop time of ([0-9.eE+-]+)", re.M)
+
+
+def loop_seconds(log: Path) -> float:
+    """The summed ``Loop time`` of a LAMMPS log (every ``run``'s MD loop, without its set-up)."""
+    return sum(float(t) for t in LOOP.findall(log.read_text()))
 
 
 def timed(cmd, cwd, env=None) -> dict:
@@ -109,6 +134,10 @@ def main(argv=None) -> int:
                    help="also run DIR/.venv/bin/pyspam (another checkout) in every round")
     p.add_argument("--json", default=None)
     p.add_argument("--keep", default=None, help="keep the work directory here")
+    p.add_argument("--also", nargs="+", default=[], choices=("after", "replay"),
+                   help="also, in every round: after, pyspam with the analysis after the MD; "
+                        "replay, bare LAMMPS running the run's own in.lammps")
+    p.add_argument("--seed", type=int, default=13, help="seed of the rounds' orders")
     args = p.parse_args(argv)
     if args.compare and not (Path(args.compare) / ".venv/bin/pyspam").exists():
         p.error(f"--compare: {args.compare}/.venv/bin/pyspam does not exist (give the checkout "
@@ -129,11 +158,14 @@ def main(argv=None) -> int:
     work.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "1"))
 
-    def pyspam_run(tag, checkout=None):
+    def pyspam_run(tag, checkout=None, after=False):
         out = work / f"run-{tag}"
         exe = PYSPAM if checkout is None else str(Path(checkout).resolve() / ".venv/bin/pyspam")
-        return timed([exe, "expand", "--quiet", "--out", str(out), "--force", *extra],
-                     cwd=work, env=env), out
+        cmd = [sys.executable, "-c", AFTER] if after else [exe]
+        t = timed([*cmd, "expand", "--quiet", "--out", str(out), "--force", *extra],
+                  cwd=work, env=env)
+        t["loop"] = loop_seconds(out / "log.lammps")
+        return t, out
 
     # the warm-up pyspam run also gives the in.lammps the bare run replays
     warm, out = pyspam_run("warm")
@@ -142,42 +174,69 @@ def main(argv=None) -> int:
     for f in ("initial.data", "lucy.table"):
         shutil.copy(out / f, bare_dir / f)
     (bare_dir / "bare.in").write_text(bare_input((out / "in.lammps").read_text()))
-    bare_cmd = [sys.executable, "-c", BARE]
-    timed(bare_cmd, cwd=bare_dir, env=env)
-    rows = []
+    (bare_dir / "replay.in").write_text((out / "in.lammps").read_text())
+
+    def lammps_run(name):
+        """Bare LAMMPS running ``name``.in (``bare``, or ``replay``: the run's own in.lammps)."""
+        frames = bare_dir / "frames"  # the replay's binary frames, which nothing converts
+        shutil.rmtree(frames, ignore_errors=True)
+        frames.mkdir()
+        t = timed([sys.executable, "-c", BARE, f"{name}.in", f"log.{name}"], cwd=bare_dir, env=env)
+        t["loop"] = loop_seconds(bare_dir / f"log.{name}")
+        return t
+
+    contestants = {"pyspam": lambda k: pyspam_run(k % 2)[0], "bare": lambda k: lammps_run("bare")}
     if args.compare:
+        contestants["other"] = lambda k: pyspam_run(f"other-{k % 2}", args.compare)[0]
         pyspam_run("warm-other", args.compare)
+    if "after" in args.also:
+        contestants["after"] = lambda k: pyspam_run(f"after-{k % 2}", after=True)[0]
+    if "replay" in args.also:
+        contestants["replay"] = lambda k: lammps_run("replay")
+        lammps_run("replay")
+    lammps_run("bare")
+    rng = random.Random(args.seed)
+    rows = []
     for k in range(args.pairs):
-        a, _ = pyspam_run(k % 2)
-        row = {"pyspam": a}
-        if args.compare:
-            row["other"], _ = pyspam_run(f"other-{k % 2}", args.compare)
-        b = timed(bare_cmd, cwd=bare_dir, env=env)
-        row.update(bare=b, ratio=a["wall"] / b["wall"])
-        if args.compare:
-            row["ratio_other"] = row["other"]["wall"] / b["wall"]
+        order = list(contestants)
+        rng.shuffle(order)
+        row = {w: contestants[w](k) for w in order}
+        row["order"] = order
+        row["ratio"] = row["pyspam"]["wall"] / row["bare"]["wall"]
         rows.append(row)
         print(f"round {k + 1}: " + ", ".join(
-            f"{w} {row[w]['wall']:.3f} s (load {row[w]['load_before']:.2f}->"
-            f"{row[w]['load_after']:.2f})" for w in ("pyspam", "other", "bare") if w in row)
-            + f", ratio {row['ratio']:.3f}"
-            + (f", other's ratio {row['ratio_other']:.3f}" if args.compare else ""), flush=True)
+            f"{w} {row[w]['wall']:.3f} s, loop {row[w]['loop']:.3f} s (load "
+            f"{row[w]['load_before']:.2f}->{row[w]['load_after']:.2f})" for w in order)
+            + f"; ratio {row['ratio']:.3f}", flush=True)
     attrs = json.loads((out / "run.json").read_text())
     n = (side or 64) ** 2
-    loads = [r[w][x] for r in rows for w in ("pyspam", "other", "bare") if w in r
-             for x in ("load_before", "load_after")]
+    loads = [r[w][x] for r in rows for w in contestants for x in ("load_before", "load_after")]
     print(f"\nN = {n}, pyspam expand --quiet {shlex.join(extra)}, {args.pairs} rounds after a "
-          f"warm-up; load {min(loads):.2f}-{max(loads):.2f}\n")
-    print("| what | wall (s), median (range) |\n|---|---|")
+          f"warm-up, each in an order drawn at random (seed {args.seed}); load "
+          f"{min(loads):.2f}-{max(loads):.2f}\n")
     what = " ".join(["pyspam expand --quiet", *map(shlex.quote, extra)])
-    print(f"| `{what}` | {med_range([r['pyspam']['wall'] for r in rows])} |")
-    if args.compare:
-        print(f"| the same from {args.compare} | "
-              f"{med_range([r['other']['wall'] for r in rows])} |")
-    print(f"| bare LAMMPS, same MD | {med_range([r['bare']['wall'] for r in rows])} |")
-    print(f"| ratio (round by round) | **{med_range([r['ratio'] for r in rows])}** |")
-    if args.compare:
-        print(f"| ratio of {args.compare} | {med_range([r['ratio_other'] for r in rows])} |")
+    names = {"pyspam": f"`{what}`", "other": f"the same from {args.compare}",
+             "after": "the same, the analysis after the MD (`concurrent_analysis=False`)",
+             "replay": "bare LAMMPS running the run's own in.lammps (chunks, dumps, restarts, "
+                       "guard, thermo)",
+             "bare": "bare LAMMPS, same MD"}
+    print("| what | wall (s) | LAMMPS loop (s) | outside the loop (s) | wall / bare's | "
+          "loop / bare's | outside the loop - bare's (s) |\n|---|---|---|---|---|---|---|")
+    for w in [c for c in ("pyspam", "other", "after", "replay", "bare") if c in contestants]:
+        outside = [r[w]["wall"] - r[w]["loop"] for r in rows]
+        cells = [med_range([r[w]["wall"] for r in rows]), med_range([r[w]["loop"] for r in rows]),
+                 med_range(outside)]
+        if w != "bare":
+            cells += [med_range([r[w]["wall"] / r["bare"]["wall"] for r in rows]),
+                      med_range([r[w]["loop"] / r["bare"]["loop"] for r in rows]),
+                      med_range([(r[w]["wall"] - r[w]["loop"]) - (r["bare"]["wall"]
+                                                                 - r["bare"]["loop"])
+                                 for r in rows])]
+            if w == "pyspam":
+                cells[3] = f"**{cells[3]}**"
+        else:
+            cells += ["-", "-", "-"]
+        print(f"| {names[w]} | " + " | ".join(cells) + " |")
     if args.json:
         Path(args.json).write_text(json.dumps({"n": n, "extra": extra, "rows": rows,
                                                "warm": warm, "run": attrs}, indent=1))
