@@ -4,7 +4,8 @@ Runs ``pyspam expand --quiet`` (extra arguments are passed on) through ``pyspam.
 time marks around its phases (the command-line parser, the initial state, loading LAMMPS,
 ``run_lammps``, the chunk loop, the series and the writing of results.h5 and the figure), then
 prints each mark's time since the start and since the mark before. Process start-up itself is
-not included (``python -c pass`` takes about 0.03 s here).
+not in the marks; the last lines print LAMMPS's own loop times from the run's log and the time
+outside them, from the process's start (``/proc/self/stat``, to 0.01 s) to the end of ``main``.
 
 Usage::
 
@@ -13,9 +14,12 @@ Usage::
 
 from __future__ import annotations
 
+import os
+import re
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 T0 = time.perf_counter()
 MARKS: list[tuple[str, float]] = []
@@ -100,7 +104,23 @@ def main(argv=None) -> int:
     print("\ncalls summed over the run (count, seconds):", file=sys.stderr)
     for name, (count, t) in sorted(TOTALS.items(), key=lambda kv: -kv[1][1]):
         print(f"{t:8.3f} s  {count:5d}  {name}", file=sys.stderr)
+    log = Path(out) / "log.lammps"
+    if log.exists():  # LAMMPS's own loop times: the MD without the runs' set-ups
+        loop = sum(float(t) for t in re.findall(r"^Loop time of ([0-9.eE+-]+)", log.read_text(),
+                                                re.M))
+        print(f"\nLAMMPS loop times (log.lammps): {loop:.3f} s; outside them, from this "
+              f"process's start to the end of main: {MARKS[-1][1] + started_before() - loop:.3f} s "
+              f"(the process started {started_before():.3f} s before the first mark's clock; "
+              "its exit is not included: time the whole command to see it)", file=sys.stderr)
     return rc
+
+
+def started_before() -> float:
+    """Seconds from this process's start (``/proc/self/stat``) to :data:`T0`."""
+    ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
+    uptime = float(Path("/proc/uptime").read_text().split()[0])
+    since_start = uptime - ticks / os.sysconf("SC_CLK_TCK")  # at this call
+    return since_start - (time.perf_counter() - T0)
 
 
 if __name__ == "__main__":
