@@ -38,6 +38,7 @@ Usage::
 
     python benchmarks/overhead.py [--side 64] [--t-end T] [--pairs 3] [--large] [--json FILE]
                                   [--pyspam-args "--np 2"] [--compare DIR]
+                                  [--also after replay] [--seed 13] [--keep DIR]
 
 ``--large`` runs N = 65536 (side 256) instead (to 2 tau unless ``--t-end``: about 10 minutes a
 process here).
