@@ -108,9 +108,10 @@ def main(argv=None) -> int:
     if log.exists():  # LAMMPS's own loop times: the MD without the runs' set-ups
         loop = sum(float(t) for t in re.findall(r"^Loop time of ([0-9.eE+-]+)", log.read_text(),
                                                 re.M))
+        before = started_before()
         print(f"\nLAMMPS loop times (log.lammps): {loop:.3f} s; outside them, from this "
-              f"process's start to the end of main: {MARKS[-1][1] + started_before() - loop:.3f} s "
-              f"(the process started {started_before():.3f} s before the first mark's clock; "
+              f"process's start to the end of main: {MARKS[-1][1] + before - loop:.3f} s "
+              f"(the process started {before:.3f} s before the first mark's clock; "
               "its exit is not included: time the whole command to see it)", file=sys.stderr)
     return rc
 

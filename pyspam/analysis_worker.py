@@ -6,10 +6,10 @@ kernels, h5py, matplotlib) and the results file and figure used to follow the MD
 core. :class:`ConcurrentAnalysis` starts ``python -m pyspam.analysis_serve`` (the worker's own
 module) before the MD; the worker pays those imports at once, then reads each frame from the
 dump as soon as the engine says it is complete (``frames_ready``), with MDAnalysis's own LAMMPS
-dump reader
-(:class:`pyspam.dump_reader.FastDumpReader`, kept open on the growing file), and computes it with
-:func:`pyspam.analysis.timestep_row`, the very function :class:`~pyspam.analysis.SPAMAnalysis`
-computes a frame with: the series are bit for bit those of ``pyspam analyze`` of the same dump.
+dump reader (:class:`pyspam.dump_reader.FastDumpReader`, kept open on the growing file), and
+computes it with :func:`pyspam.analysis.timestep_row`, the very function
+:class:`~pyspam.analysis.SPAMAnalysis` computes a frame with: the series are bit for bit those of
+``pyspam analyze`` of the same dump.
 At the end it hands the series back, then writes ``results.h5`` and the figure with the
 attributes the pipeline adds. When LAMMPS dumps binary frames (:mod:`pyspam.dump_frames`), the
 worker appends each to the text dump (compiled, :mod:`pyspam.text_frame`: LAMMPS's bytes), so
