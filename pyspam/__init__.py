@@ -14,11 +14,11 @@ Layers (data flows one way, top to bottom):
   :mod:`pyspam.analysis`, :mod:`pyspam.exact`, :mod:`pyspam.shear_stats`, :mod:`pyspam.results`,
   :mod:`pyspam.rundir` (run directories opened for reading), :mod:`pyspam.plots`;
 * pipelines and studies: :mod:`pyspam.runs` (its options checked in :mod:`pyspam.run_options`)
-  and :mod:`pyspam.report`, :mod:`pyspam.shear_pipeline`,
-  :mod:`pyspam.interrupt`, :mod:`pyspam.stability`, :mod:`pyspam.extremes`, :mod:`pyspam.accuracy`
-  and :mod:`pyspam.accuracy_report`, :mod:`pyspam.exact_study`, :mod:`pyspam.validate`,
-  :mod:`pyspam.movie` (the animation of a run), :mod:`pyspam.lyapunov_run` (the Lyapunov scene
-  and pipeline);
+  and :mod:`pyspam.report`, :mod:`pyspam.analyze_dump` (any dump's analysis),
+  :mod:`pyspam.shear_pipeline`, :mod:`pyspam.interrupt`, :mod:`pyspam.stability`,
+  :mod:`pyspam.extremes`, :mod:`pyspam.accuracy` and :mod:`pyspam.accuracy_report`,
+  :mod:`pyspam.exact_study`, :mod:`pyspam.validate`, :mod:`pyspam.movie` (the animation of a
+  run), :mod:`pyspam.lyapunov_run` (the Lyapunov scene and pipeline);
 * command line: :mod:`pyspam.cli`, :mod:`pyspam.shear_cli`, :mod:`pyspam.lyapunov_cli`,
   :mod:`pyspam.cli_args`;
   :mod:`pyspam.errors`.
@@ -52,7 +52,7 @@ _EXPORTS = {
     # scenes
     "FreeExpansion": "scenes", "Shear": "shear",
     # pipelines: what the commands run
-    "expand": "runs", "resume": "runs", "analyze": "runs", "ExpandReport": "runs",
+    "expand": "runs", "resume": "runs", "analyze": "analyze_dump", "ExpandReport": "runs",
     "run_shear": "shear_pipeline", "shear_table": "shear_pipeline",
     "ShearReport": "shear_pipeline",
     "LyapunovScene": "lyapunov_run", "run_lyapunov": "lyapunov_run",

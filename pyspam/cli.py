@@ -314,7 +314,7 @@ def _expand(args, command_line: str, argv) -> int:
 
 def _analyze(args, command_line: str, argv) -> int:
     from .kernels import check_positive
-    from .runs import analyze
+    from .analyze_dump import analyze
 
     h = check_positive("h", args.h)
     dt = check_positive("dt", args.dt)

@@ -50,8 +50,9 @@ def test_import_pyspam_stays_light():
 
 
 @pytest.mark.parametrize("module, least", [
-    ("pyspam", 3), ("pyspam.scenes", 4), ("pyspam.runs", 2), ("pyspam.shear_pipeline", 2),
-    ("pyspam.analysis", 1), ("pyspam.kernels", 1), ("pyspam.rundir", 0), ("pyspam.movie", 0)])
+    ("pyspam", 3), ("pyspam.scenes", 4), ("pyspam.runs", 1), ("pyspam.analyze_dump", 1),
+    ("pyspam.shear_pipeline", 2), ("pyspam.analysis", 1), ("pyspam.kernels", 1),
+    ("pyspam.rundir", 0), ("pyspam.movie", 0)])
 def test_the_docstring_examples_run(module, least):
     """The examples of the API's docstrings run (those that need a run directory are skipped)."""
     result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
