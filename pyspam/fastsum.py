@@ -131,8 +131,9 @@ def lucy_sums(x, v, box, h, w0):
                         sorted_sums[a, 2] += s2
                         sorted_sums[a, 3] += s3
     sums = np.empty((n, 4))
-    for a in range(n):
-        sums[order[a]] = sorted_sums[a]
+    for a in range(n):  # element by element: a row assignment here cost 5 s of the cold compile
+        for k in range(4):
+            sums[order[a], k] = sorted_sums[a, k]
     for i in range(n):
         vx, vy = v[i, 0], v[i, 1]
         sums[i, 0] += w0
