@@ -52,11 +52,13 @@ def _cell_list(x, box, h):
         cx = min(int(x[i, 0] / box[0] * ncx), ncx - 1)
         cy = min(int(x[i, 1] / box[1] * ncy), ncy - 1)
         cell[i] = cx * ncy + cy
-    counts = np.zeros(ncx * ncy + 1, dtype=np.int64)
+    start = np.zeros(ncx * ncy + 1, dtype=np.int64)
     for i in range(n):
-        counts[cell[i] + 1] += 1
-    start = np.cumsum(counts)
-    fill = start[:-1].copy()
+        start[cell[i] + 1] += 1
+    fill = np.empty(ncx * ncy, dtype=np.int64)
+    for c in range(ncx * ncy):  # the running sum by hand: np.cumsum's compile took 0.4 s more
+        fill[c] = start[c]
+        start[c + 1] += start[c]
     order = np.empty(n, dtype=np.int64)
     for i in range(n):
         order[fill[cell[i]]] = i
