@@ -52,7 +52,7 @@ class EntropyFigure:
         fig = self.fig = Figure(figsize=(6, 4), dpi=100)
         FigureCanvasAgg(fig)  # its own canvas: savefig would make a new one, renderer and all
         ax = self.ax = fig.subplots()
-        fig.subplots_adjust(left=0.14, right=0.97, bottom=0.13, top=0.92)
+        fig.subplots_adjust(left=0.14, right=0.97, bottom=0.13, top=0.89)  # two title lines
         ax.set_xlabel(r"$t/\tau$  ($\tau = 2L/c_0$)")
         if not entropies:  # no entropy for this gas: its energies
             self.lines = {key: ax.plot([], [], "-", label=label)[0] for key, label in
@@ -101,7 +101,7 @@ class EntropyFigure:
                 line.set_data(t, series[key])
             y = series["S_lag"][0] + math.log(self.grow)
             self.grown.set_ydata([y, y])
-            ax.set_title(title)
+            ax.set_title(title, fontsize=10)
         ax.relim()
         ax.autoscale_view()
         return save_figure(self.fig, path, close=False)

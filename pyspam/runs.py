@@ -507,7 +507,8 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
         if "rho_centre_error" in series:  # the double rarefaction's own region
             attrs["exact_rho_centre_error_max"] = float(np.nanmax(series["rho_centre_error"]))
     attrs["wall_total"] = time.perf_counter() - t0
-    title = f"free expansion, N = {scene.n}, h = {scene.h:g}, {md.info['method']}"
+    # the method on a line of its own: on one line the title ran past the figure's edge
+    title = f"free expansion, N = {scene.n}, h = {scene.h:g}\n{md.info['method']}"
     if analysis is not None:  # where h5py and matplotlib are imported already
         from .analysis_worker import AnalysisFailed
 

@@ -46,3 +46,21 @@ def test_a_figure_refuses_another_kind_of_series(tmp_path):
     assert not (tmp_path / "f.png").exists()
     assert EntropyFigure.kind_of(_series(True, True), 3) == (True, True, 3)
     assert EntropyFigure.kind_of(_series(False, True), 2) == (False, False, 2)
+
+
+@pytest.mark.parametrize("entropies,grid", [(True, True), (False, False)])
+def test_a_long_title_stays_inside_the_figure(tmp_path, entropies, grid):
+    """A run's title as pyspam.runs makes it, with a long method name: every line of it inside
+    the figure (on one line, the default run's title ran past the right edge)."""
+    title = "free expansion, N = 1048576, h = 12.5\nlammps-verlet-table-spline-1000000"
+    figure = EntropyFigure(entropies, grid, 2)
+    try:
+        figure.draw(_series(entropies, grid), tmp_path / "f.png", title, n=4096)
+        renderer = figure.fig.canvas.get_renderer()
+        box = figure.ax.title.get_window_extent(renderer)
+        inside = figure.fig.bbox
+        assert inside.x0 <= box.x0 and box.x1 <= inside.x1, (box, inside)
+        assert inside.y0 <= box.y0 and box.y1 <= inside.y1, (box, inside)
+        assert figure.ax.get_window_extent(renderer).y1 <= box.y0  # above the axes
+    finally:
+        figure.close()
