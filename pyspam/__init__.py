@@ -11,7 +11,8 @@ Layers (data flows one way, top to bottom):
   numpy (:mod:`pyspam.numpy_engine` with its one run loop ``drive``, :mod:`pyspam.spam`,
   :mod:`pyspam.neighbours`, :mod:`pyspam.numpy_shear`, :mod:`pyspam.lyapunov` the tangent map);
 * analysis and storage: :mod:`pyspam.dump`, :mod:`pyspam.fastsum`, :mod:`pyspam.fields`,
-  :mod:`pyspam.analysis`, :mod:`pyspam.exact`, :mod:`pyspam.shear_stats`, :mod:`pyspam.results`,
+  :mod:`pyspam.analysis`, :mod:`pyspam.exact` with :mod:`pyspam.exact_analysis`,
+  :mod:`pyspam.shear_stats`, :mod:`pyspam.results`,
   :mod:`pyspam.rundir` (run directories opened for reading), :mod:`pyspam.plots`;
 * pipelines and studies: :mod:`pyspam.runs` (its options checked in :mod:`pyspam.run_options`)
   and :mod:`pyspam.report`, :mod:`pyspam.analyze_dump` (any dump's analysis),

@@ -73,7 +73,8 @@ def grid_entropy(fields: dict, n: int, m: float = 1.0, eos: EquationOfState | No
 
 
 def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, eos: EquationOfState | None = None,
-                     grid_spacing: float | None = 1.0, tilt: float = 0.0) -> dict:
+                     grid_spacing: float | None = 1.0, tilt: float = 0.0,
+                     fields: dict | None = None) -> dict:
     """Energies and entropies of one frame (the per-frame part of :data:`SERIES`).
 
     Parameters
@@ -96,6 +97,9 @@ def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, eos: EquationOfSta
         Spacing of the grid for S_grid; ``None`` leaves S_grid as NaN.
     tilt : float
         xy tilt of a 60-degree hexagonal cell (then ``box`` is its ``(lx, ly)``), 0 otherwise.
+    fields : dict, optional
+        Receives the frame's per-particle fields (:func:`particle_fields`'s), for a caller that
+        needs them too (the concurrent analysis's comparison with an exact solution).
     """
     dim = getattr(kernel, "dim", 2)
     x = np.asarray(x, dtype=np.float64)[:, :dim]
@@ -105,6 +109,8 @@ def frame_quantities(x, v, box, kernel: Lucy, m: float = 1.0, eos: EquationOfSta
     eos = default_eos(m, eos)
     tilt = check_tilt(box, tilt) if dim == 2 else 0.0
     f = particle_fields(x, v, box, kernel, m, tilt)
+    if fields is not None:
+        fields.update(f)
     rho = f["rho"]
     e = eos.energy_per_mass(rho)
     var = np.maximum(f["v2_mean"] - np.einsum("ij,ij->i", f["v_mean"], f["v_mean"]), 0.0)
@@ -233,10 +239,10 @@ class SPAMAnalysis(AnalysisBase):
 
 
 def timestep_row(ts, x, v, kernel: Lucy, m: float, eos: EquationOfState,
-                 grid_spacing: float | None) -> dict:
+                 grid_spacing: float | None, fields: dict | None = None) -> dict:
     """The :data:`PER_FRAME` values of one MDAnalysis Timestep ``ts`` whose particles have
     positions ``x`` and velocities ``v``: :func:`frame_quantities` with the box read from
-    ``ts.dimensions``, and the frame's step and time. :class:`SPAMAnalysis` and the concurrent
+    ``ts.dimensions`` (``fields`` passed on), and the frame's step and time. :class:`SPAMAnalysis` and the concurrent
     analysis (:mod:`pyspam.analysis_worker`) both compute a frame through this."""
     if not ts.has_velocities:
         raise DumpError(f"dump: frame {ts.frame} has no velocities (the analysis needs vx, vy)")
@@ -251,7 +257,7 @@ def timestep_row(ts, x, v, kernel: Lucy, m: float, eos: EquationOfState,
         box = (a, b, c)
     elif kernel.dim == 1:
         box = (a,)
-    q = frame_quantities(x, v, box, kernel, m, eos, grid_spacing, tilt)
+    q = frame_quantities(x, v, box, kernel, m, eos, grid_spacing, tilt, fields)
     q["step"] = ts.data.get("step", ts.frame)
     q["time"] = ts.time
     return q

@@ -72,6 +72,15 @@ class _Follower:
         self.error = None
         self.np = np
         self.text = None  # the converter of binary frames, if the frames come so
+        self.exact = None  # an exact scene's comparison with its solution, and its rows
+        self.exact_rows: list[dict] = []
+        if p.get("exact") is not None:
+            try:
+                from .exact_analysis import ExactComparison
+
+                self.exact = ExactComparison(p["exact"])
+            except Exception:  # the pipeline compares after the MD, and meets the error there
+                self.exact = None
         if p.get("convert"):
             from .text_frame import format_rows
 
@@ -107,8 +116,7 @@ class _Follower:
             set_frame(ts, frame.step, frame.bounds, frame.tilt if frame.triclinic else None,
                       frame.data[:, 1:4], frame.data[:, 4:7])
             self.in_text += 1
-            self.rows.append(self.row(ts, ts.positions, ts.velocities, self.p["kernel"],
-                                      self.p["m"], self.eos, self.p["grid"]))
+            self._analyse(ts)
 
     def _open(self, ready: int):
         from .dump_reader import FastDumpReader
@@ -149,8 +157,17 @@ class _Follower:
             else:
                 self.reader._ready = ready
                 ts = self.reader._read_next_timestep()
-            self.rows.append(self.row(ts, ts.positions, ts.velocities, self.p["kernel"],
-                                      self.p["m"], self.eos, self.p["grid"]))
+            self._analyse(ts)
+
+    def _analyse(self, ts) -> None:
+        """One frame: its row of the SPAM analysis and, for an exact scene, of the comparison
+        with the solution."""
+        fields = None if self.exact is None else {}  # its densities, for the comparison
+        self.rows.append(self.row(ts, ts.positions, ts.velocities, self.p["kernel"],
+                                  self.p["m"], self.eos, self.p["grid"], fields))
+        if self.exact is not None:
+            self.exact_rows.append(self.exact.row(ts.time, ts.dimensions, ts.positions,
+                                                  ts.velocities, rho=fields["rho"]))
 
     def close(self) -> None:
         """Close the dump files this run's analysis holds open (the worker may serve another)."""
@@ -170,7 +187,10 @@ class _Follower:
             for k, val in row.items():
                 r[k][i] = val
         conclude_series(r, self.p["tau"])
-        return {k: r[k] for k in SERIES}
+        out = {k: r[k] for k in SERIES}
+        if self.exact is not None:
+            out.update(self.exact.series(self.exact_rows))
+        return out
 
 
 #: the worker's nice value: on a machine whose cores are all taken, LAMMPS (the pipeline's

@@ -110,13 +110,15 @@ class ConcurrentAnalysis:
         return self._proc.poll() is None
 
     def start(self, dump, final, *, dt: float, kernel, m: float, eos, grid, tau,
-              convert: dict | None = None, table=None) -> None:
+              convert: dict | None = None, table=None, exact=None) -> None:
         """What to analyse (the worker has been importing meanwhile). ``convert``: the frames
         come as binary files for the worker to append to the text dump first
         (:mod:`pyspam.dump_frames`), ``{"run_dir": ..., "dim": ..., "text_frames": frames
         already in the text dump}``. ``table``: ``{"spec": a TableSpec, "run_dir": where its
         file is written already}``, to check there while the MD runs
-        (:meth:`~pyspam.pair_spec.TableSpec.check`; :meth:`table_error` gives the result)."""
+        (:meth:`~pyspam.pair_spec.TableSpec.check`; :meth:`table_error` gives the result).
+        ``exact``: a slab or ball scene, whose frames are also compared with its exact solution
+        (:class:`pyspam.exact_analysis.ExactComparison`; its series join the others)."""
         if convert is not None:
             convert = {**convert, "run_dir": str(Path(convert["run_dir"]).resolve())}
         if table is not None:
@@ -126,7 +128,7 @@ class ConcurrentAnalysis:
         self._send(("start", {"dump": str(Path(dump).resolve()),
                               "final": str(Path(final).resolve()), "dt": dt, "kernel": kernel,
                               "m": m, "eos": eos, "grid": grid, "tau": tau,
-                              "convert": convert, "table": table}))
+                              "convert": convert, "table": table, "exact": exact}))
 
     # --- messages ----------------------------------------------------------------------------
     def _send(self, msg) -> None:
@@ -158,7 +160,8 @@ class ConcurrentAnalysis:
             self._send(("ready", self.ready))
 
     def series(self, frames: int) -> dict:
-        """The series of the dump's first ``frames`` frames (:data:`pyspam.series.SERIES`)."""
+        """The series of the dump's first ``frames`` frames (:data:`pyspam.series.SERIES`, and
+        an exact scene's comparison with its solution)."""
         self.frames_ready(frames)
         self._send(("finish", int(frames)))
         reply = self._reply()

@@ -1,6 +1,8 @@
 """Analysis layer, exact continuum solutions: the centred rarefaction into vacuum (the slab scene),
-the double rarefaction (the slab's halves moving apart), the expanding ball, and the comparison of
-the particles with them (issue 15).
+the double rarefaction (the slab's halves moving apart) and the expanding ball (issue 15), in numpy
+alone: a scene's constructor asks for them (its window, the ball's lattice), so the pipeline's
+process gets them without MDAnalysis or numba. The particles are compared with them in
+:mod:`pyspam.exact_analysis`.
 
 Centred rarefaction of a polytrope P = K rho^gamma at rest (density rho0, sound speed c0) into
 vacuum, the gas initially filling s < 0 (Toro, *Riemann solvers*, Sec. 4.3; for gamma = 2 Ritter's
@@ -55,13 +57,10 @@ The initial state is a lattice moved radially (:func:`ball_lattice`).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
-from MDAnalysis.analysis.base import AnalysisBase
-from MDAnalysis.analysis.results import ResultsGroup
-
-from .fields import particle_fields
 
 #: the slab analysis's series (per frame), beside :data:`pyspam.analysis.SERIES`
 SLAB_SERIES = ("rho_error", "rho_error_rms", "rho_error_max", "u_error", "rho_smooth_error")
@@ -232,144 +231,38 @@ def line_kernel(kernel, s):
     return np.trapezoid(kernel.w(r) * weight, q, axis=-1)
 
 
+@functools.lru_cache(maxsize=8)
+def _slab_smoothing(kernel):
+    """:func:`smoothed_slab_profile`'s quadrature for ``kernel``: the offsets, their weights
+    (:func:`line_kernel`, normalised so that a uniform state stays uniform) and the step. The
+    same for every frame of a run, and nine tenths of a frame's comparison: computed once (read
+    only)."""
+    ds = kernel.h / 200.0
+    offsets = np.arange(-kernel.h, kernel.h + 0.5 * ds, ds)
+    w1 = line_kernel(kernel, offsets)
+    w1 /= np.sum(w1) * ds  # the quadrature's own normalisation: a uniform state stays uniform
+    offsets.flags.writeable = False
+    w1.flags.writeable = False
+    return offsets, w1, ds
+
+
 def smoothed_slab_profile(x, t: float, thickness: float, gamma: float, kernel, c0: float = 1.0,
                           rho0: float = 1.0, u0: float = 0.0):
     """The exact slab density smoothed by Lucy's kernel as the particles' SPAM density smooths it:
     what a perfect particle representation of the exact flow would give at ``x``."""
     x = np.asarray(x, dtype=np.float64)
-    ds = kernel.h / 200.0
-    offsets = np.arange(-kernel.h, kernel.h + 0.5 * ds, ds)
-    w1 = line_kernel(kernel, offsets)
-    w1 /= np.sum(w1) * ds  # the quadrature's own normalisation: a uniform state stays uniform
+    offsets, w1, ds = _slab_smoothing(kernel)
     rho = slab_profile((x[:, None] - offsets[None, :]).ravel(), t, thickness, gamma, c0,
                        rho0, u0)[0].reshape(len(x), len(offsets))
     return rho @ w1 * ds
 
 
-class ExactAnalysis(AnalysisBase):
-    """A scene's particles against its exact solution, frame by frame.
-
-    Per frame (t > 0): ``rho_error`` = mean_i |rho_i - rho_exact(x_i, t)| / rho0 with the SPAM
-    density rho_i (:func:`pyspam.fields.particle_fields`; an L1 norm per particle),
-    ``rho_error_rms`` its root mean square (L2), ``rho_error_max`` the largest (Linf),
-    ``u_error`` = mean_i |v_i - v_exact(x_i, t)| / c0, for the slab ``rho_smooth_error``, the L1
-    against the exact profile smoothed by the kernel (:func:`smoothed_slab_profile`: what a
-    perfect particle representation of the exact flow would have), for a slab whose halves move
-    apart (``centre`` given) ``rho_centre_error``, ``rho_centre_error_max`` and ``u_centre_error``,
-    the L1, Linf and velocity L1 over the particles of the double rarefaction's region alone
-    (:func:`slab_centre`: its fans and middle state, no vacuum front), and for the
-    ball ``r2_error`` = <r^2> / <r^2>_exact - 1 (positions alone); NaN at t = 0 and after
-    ``valid_until``, where the solution no longer holds (a longer run is not compared). Positions are
-    MDAnalysis's (the box shifted to the origin): the scene's centre is at half the box.
-
-    Parameters
-    ----------
-    atomgroup : MDAnalysis.AtomGroup
-    kernel : Lucy
-    profile : callable
-        ``profile(x, t) -> (rho, v)`` at positions ``x`` (N, d) about the centre.
-    r2 : callable, optional
-        ``r2(t)``: the exact mass-weighted <r^2> (the ball).
-    centre : callable, optional
-        ``centre(x, t) -> mask``: the particles of the double rarefaction's region.
-    c0, rho0, m : float
-    """
-
-    _analysis_algorithm_is_parallelizable = True
-
-    @classmethod
-    def get_supported_backends(cls):
-        return ("serial", "multiprocessing", "dask")
-
-    def _get_aggregator(self):
-        return ResultsGroup(lookup={k: ResultsGroup.ndarray_hstack for k in self._keys})
-
-    def __init__(self, atomgroup, kernel, profile, r2=None, c0: float = 1.0, rho0: float = 1.0,
-                 m: float = 1.0, valid_until: float = float("inf"), smoothed=None, centre=None,
-                 **kwargs):
-        super().__init__(atomgroup.universe.trajectory, **kwargs)
-        self._ag = atomgroup
-        self.smoothed, self.centre = smoothed, centre
-        self.valid_until = float(valid_until)
-        self.kernel, self.profile, self.r2 = kernel, profile, r2
-        self.c0, self.rho0, self.m = float(c0), float(rho0), float(m)
-        self._keys = tuple(k for k in SLAB_SERIES if smoothed is not None
-                           or k != "rho_smooth_error") + (BALL_SERIES if r2 is not None else ()) \
-            + (CENTRE_SERIES if centre is not None else ())
-
-    def _prepare(self):
-        for k in self._keys:
-            self.results[k] = np.full(self.n_frames, np.nan)
-
-    def _single_frame(self):
-        ts = self._ts
-        if not 0.0 < ts.time <= self.valid_until:  # outside the solution's window
-            return
-        dim = self.kernel.dim
-        box = np.asarray(ts.dimensions[:dim], dtype=np.float64)
-        x = np.asarray(self._ag.positions, dtype=np.float64)[:, :dim]
-        v = np.asarray(self._ag.velocities, dtype=np.float64)[:, :dim]
-        rho = particle_fields(x, v, box, self.kernel, self.m)["rho"]
-        xc = x - box / 2.0
-        rho_x, v_x = self.profile(xc, float(ts.time))
-        row = self._frame_index
-        d = np.abs(rho - rho_x) / self.rho0
-        self.results["rho_error"][row] = float(np.mean(d))
-        self.results["rho_error_rms"][row] = float(np.sqrt(np.mean(d * d)))
-        self.results["rho_error_max"][row] = float(np.max(d))
-        dv = v - v_x
-        self.results["u_error"][row] = float(np.mean(np.sqrt(np.sum(dv * dv, axis=1)))) / self.c0
-        if self.smoothed is not None:
-            rho_bar = self.smoothed(xc, float(ts.time))
-            self.results["rho_smooth_error"][row] = float(np.mean(np.abs(rho - rho_bar))) / self.rho0
-        if self.centre is not None:
-            inner = self.centre(xc, float(ts.time))
-            self.results["rho_centre_error"][row] = float(np.mean(d[inner]))
-            self.results["rho_centre_error_max"][row] = float(np.max(d[inner]))
-            self.results["u_centre_error"][row] = float(np.mean(np.sqrt(np.sum(
-                dv[inner] ** 2, axis=1)))) / self.c0
-        if self.r2 is not None:
-            r2 = float(np.mean(np.sum(xc * xc, axis=1)))
-            self.results["r2_error"][row] = r2 / float(self.r2(float(ts.time))) - 1.0
-
-
-def analyze_exact(universe, scene) -> tuple[dict, dict]:
-    """:class:`ExactAnalysis` of a slab or ball scene's dump: its series by name, and units."""
-    eos = scene.eos
-    centre = None
+def exact_series(scene) -> tuple[tuple, dict]:
+    """The series a slab or ball scene is compared with its exact solution by (names in order)
+    and their units: the slab's, with the double rarefaction's own for u0 > 0, or the ball's."""
     if scene.shape == "slab":
-        u0 = scene.u0
-
-        def profile(x, t):
-            rho, u = slab_profile(x[:, 0], t, float(scene.side), float(eos.gamma), scene.c0,
-                                  scene.rho0, u0)
-            v = np.zeros_like(x)
-            v[:, 0] = u
-            return rho, v
-
-        def smoothed(x, t):
-            return smoothed_slab_profile(x[:, 0], t, float(scene.side), float(eos.gamma),
-                                         scene.kernel, scene.c0, scene.rho0, u0)
-
-        r2, keys, units = None, SLAB_SERIES, dict(SLAB_UNITS)
-        if u0 > 0.0:
-            def centre(x, t):
-                return slab_centre(x[:, 0], t, float(scene.side), u0)
-
-            keys, units = keys + CENTRE_SERIES, {**units, **CENTRE_UNITS}
-    else:
-        r0, dim = scene.ball_r0, scene.dim
-
-        def profile(x, t):
-            return ball_profile(x, t, r0, dim, scene.rho0, scene.c0)
-
-        def r2(t):
-            return ball_r2(t, r0, dim, scene.c0)
-
-        smoothed = None
-        keys = tuple(k for k in SLAB_SERIES if k != "rho_smooth_error") + BALL_SERIES
-        units = {k: u for k, u in {**SLAB_UNITS, **BALL_UNITS}.items() if k in keys}
-    ana = ExactAnalysis(universe.atoms, scene.kernel, profile, r2, scene.c0, scene.rho0, scene.m,
-                        valid_until=scene.exact_compared_until, smoothed=smoothed, centre=centre)
-    ana.run()
-    return {k: ana.results[k] for k in keys}, units
+        if scene.u0 > 0.0:
+            return SLAB_SERIES + CENTRE_SERIES, {**SLAB_UNITS, **CENTRE_UNITS}
+        return SLAB_SERIES, dict(SLAB_UNITS)
+    keys = tuple(k for k in SLAB_SERIES if k != "rho_smooth_error") + BALL_SERIES
+    return keys, {k: u for k, u in {**SLAB_UNITS, **BALL_UNITS}.items() if k in keys}

@@ -394,7 +394,8 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
         analysis.start(run_dir / DUMP_PART, run_dir / DUMP_FILE, dt=scene.dt,
                        kernel=scene.kernel, m=scene.m, eos=scene.eos, grid=scene.grid,
                        tau=scene.tau, convert=convert,
-                       table=None if table is None else {"spec": table, "run_dir": run_dir})
+                       table=None if table is None else {"spec": table, "run_dir": run_dir},
+                       exact=None if scene.shape == "block" else scene)
     try:
         with (progress_bar(verbose, scene.frames, f"{engine} MD (frames)", "frame") as bar,
               StopRequest() as stop):
@@ -477,11 +478,14 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
         series = {k: res[k] for k in SERIES}
     units = None
     if scene.shape != "block":  # the slab's and the ball's own: against their exact solution
-        from .analysis import open_dump
-        from .exact import analyze_exact
+        from .exact import exact_series
 
-        exact_series, units = analyze_exact(open_dump(run_dir / DUMP_FILE, dt=scene.dt), scene)
-        series.update(exact_series)
+        keys, units = exact_series(scene)
+        if not all(k in series for k in keys):  # not compared beside the MD: here
+            from .analysis import open_dump
+            from .exact_analysis import analyze_exact
+
+            series.update(analyze_exact(open_dump(run_dir / DUMP_FILE, dt=scene.dt), scene)[0])
     t2 = time.perf_counter()
     series["E_total_md"] = md.E_total
     attrs = {

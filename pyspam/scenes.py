@@ -409,11 +409,18 @@ class FreeExpansion(ReducedScene):
 
     def initial_internal_energy(self) -> float:
         """The SPAM internal energy of the initial lattice, self terms included."""
-        from .fields import particle_fields  # numba's: imported where needed (issue 17)
+        from .density_sum import NUMPY_MAX_N, lattice_density
 
         x = self.lattice()
-        rho = particle_fields(x - self.box_lo, np.zeros_like(x), self.box_extent, self.kernel,
-                              self.m, self.tilt)["rho"]
+        if self.dim == 2 and not self.tilt and self.n <= NUMPY_MAX_N:
+            # the compiled sums' bits in numpy: a scene is built in the pipeline's own process,
+            # which would otherwise import numba for it (0.4-1.3 s, issue 17)
+            rho = lattice_density(x - self.box_lo, self.box_extent, self.kernel, self.m)
+        else:
+            from .fields import particle_fields  # numba's: imported where needed (issue 17)
+
+            rho = particle_fields(x - self.box_lo, np.zeros_like(x), self.box_extent,
+                                  self.kernel, self.m, self.tilt)["rho"]
         return self.eos.internal_energy(rho, self.m)
 
     def _exact_velocities(self, x) -> np.ndarray:

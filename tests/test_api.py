@@ -49,6 +49,19 @@ def test_import_pyspam_stays_light():
     assert out.stdout.strip() == "[]"
 
 
+def test_building_a_scene_stays_light():
+    """A scene is built in the pipeline's own process before LAMMPS starts: the block and the 2D
+    exact scenes (their window, their lattice's energy in numpy) import neither numba nor
+    MDAnalysis, which cost that process 2.5 s before the slab's MD here (issue 17)."""
+    code = ("import sys; from pyspam.scenes import FreeExpansion as F; "
+            "[F(**k).energy for k in ({}, {'shape': 'slab', 'side': 32}, "
+            "{'shape': 'slab', 'side': 32, 'u0': 0.5}, {'shape': 'ball', 'side': 24})]; "
+            "print(sorted(m for m in ('MDAnalysis', 'numba', 'scipy', 'lammps') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
 @pytest.mark.parametrize("module, least", [
     ("pyspam", 3), ("pyspam.scenes", 4), ("pyspam.runs", 1), ("pyspam.analyze_dump", 1),
     ("pyspam.shear_pipeline", 2), ("pyspam.analysis", 1), ("pyspam.kernels", 1),

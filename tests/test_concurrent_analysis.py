@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 
@@ -52,6 +53,31 @@ def test_beside_equals_after_and_analyze(tmp_path, engine):
     assert p.returncode == 0, p.stderr
     _, again = read_results(tmp_path / "again.h5")
     _same({k: series[k] for k in again}, again)
+
+
+@pytest.mark.parametrize("kw", [{"shape": "slab", "side": 24, "u0": 0.5},
+                                {"shape": "ball", "side": 24},
+                                {"shape": "slab", "side": 32, "dim": 1, "engine": "numpy"}],
+                         ids=["double-rarefaction", "ball", "slab-1d-numpy"])
+def test_exact_scenes_compared_beside_equal_after(tmp_path, kw):
+    """A slab's or ball's comparison with its exact solution, computed frame by frame in the
+    analysis process beside the MD (sharing the frame's densities), is bit for bit the
+    MDAnalysis analysis of the dump after it (pyspam.exact_analysis.analyze_exact)."""
+    from pyspam.exact import exact_series
+
+    kw = dict(kw)
+    engine = kw.pop("engine", "lammps")
+    scene = FreeExpansion(frames=7, **kw)
+    beside = expand(scene, tmp_path / "beside", engine=engine, concurrent_analysis=True)
+    after = expand(scene, tmp_path / "after", engine=engine, concurrent_analysis=False)
+    keys, units = exact_series(scene)
+    assert set(keys) <= set(beside.series) and np.isfinite(beside.series["rho_error"][1:]).all()
+    _same(beside.series, after.series)
+    assert_identical_runs(tmp_path / "beside", tmp_path / "after")
+    attrs, series = read_results(tmp_path / "beside" / "results.h5")
+    assert attrs["analysis_beside_md"] == 1
+    with h5py.File(tmp_path / "beside" / "results.h5") as f:
+        assert {k: f["series"][k].attrs["units"] for k in keys} == units
 
 
 def test_a_bad_frame_is_reported_with_the_frames_done(tmp_path):
