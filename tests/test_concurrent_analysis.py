@@ -80,6 +80,39 @@ def test_exact_scenes_compared_beside_equal_after(tmp_path, kw):
         assert {k: f["series"][k].attrs["units"] for k in keys} == units
 
 
+def test_an_exact_scene_resumed_compares_its_earlier_frames_too(tmp_path):
+    """A double rarefaction interrupted mid-run and resumed: the resumed run's analysis process
+    reads the frames before the checkpoint back from the text dump and compares them with the
+    exact solution as well; series and files bit for bit those of the uninterrupted run."""
+    import json
+
+    args = ["expand", "--scene", "slab", "--side", "96", "--u0", "0.5", "--frames", "21",
+            "--quiet"]
+    p = run_cli(*args, "--out", tmp_path / "whole")
+    assert p.returncode == 0, p.stderr
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "pyspam.cli", *args, "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while time.time() - t0 < 120:
+        assert proc.poll() is None, proc.communicate()
+        try:
+            if json.loads((out / "checkpoint.json").read_text())["frame"] >= 3:
+                break
+        except (OSError, ValueError, KeyError):
+            pass
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    p = run_cli("expand", "--resume", out, "--quiet")
+    assert p.returncode == 0, p.stderr
+    attrs, series = read_results(out / "results.h5")
+    assert attrs["resumed"] == 1 and attrs["analysis_beside_md"] == 1
+    assert np.isfinite(series["rho_centre_error"][1:]).all()
+    assert_identical_runs(out, tmp_path / "whole")
+
+
 def test_a_bad_frame_is_reported_with_the_frames_done(tmp_path):
     scene = FreeExpansion(side=12, t_end=0.25, frames=5)
     run = expand(scene, tmp_path / "run", concurrent_analysis=False)
