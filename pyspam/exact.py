@@ -235,8 +235,8 @@ def line_kernel(kernel, s):
 def _slab_smoothing(kernel):
     """:func:`smoothed_slab_profile`'s quadrature for ``kernel``: the offsets, their weights
     (:func:`line_kernel`, normalised so that a uniform state stays uniform) and the step. The
-    same for every frame of a run, and nine tenths of a frame's comparison: computed once (read
-    only)."""
+    same for every frame of a run, and most of a frame's comparison (128 ms of 149 ms at N = 416):
+    computed once (read only)."""
     ds = kernel.h / 200.0
     offsets = np.arange(-kernel.h, kernel.h + 0.5 * ds, ds)
     w1 = line_kernel(kernel, offsets)

@@ -41,37 +41,20 @@ class ExactComparison:
         self.keys, self.units = exact_series(scene)
         self.kernel, self.c0, self.rho0, self.m = scene.kernel, scene.c0, scene.rho0, scene.m
         self.valid_until = float(scene.exact_compared_until)
-        self.smoothed = self.centre = self.r2 = None
-        if scene.shape == "slab":
-            side, gamma, u0 = float(scene.side), float(scene.eos.gamma), scene.u0
-            c0, rho0, kernel = scene.c0, scene.rho0, scene.kernel
-
-            def profile(x, t):
-                rho, u = slab_profile(x[:, 0], t, side, gamma, c0, rho0, u0)
-                v = np.zeros_like(x)
-                v[:, 0] = u
-                return rho, v
-
-            def smoothed(x, t):
-                return smoothed_slab_profile(x[:, 0], t, side, gamma, kernel, c0, rho0, u0)
-
-            self.smoothed = smoothed
-            if u0 > 0.0:
-                def centre(x, t):
-                    return slab_centre(x[:, 0], t, side, u0)
-
-                self.centre = centre
+        self.shape, self.dim = scene.shape, scene.dim
+        if self.shape == "slab":  # plain numbers and methods: the comparison pickles (backends)
+            self.side, self.gamma, self.u0 = float(scene.side), float(scene.eos.gamma), scene.u0
         else:
-            r0, dim, c0, rho0 = scene.ball_r0, scene.dim, scene.c0, scene.rho0
+            self.r0 = scene.ball_r0
 
-            def profile(x, t):
-                return ball_profile(x, t, r0, dim, rho0, c0)
-
-            def r2(t):
-                return ball_r2(t, r0, dim, c0)
-
-            self.r2 = r2
-        self.profile = profile
+    def profile(self, x, t: float):
+        """The exact density and velocity at positions ``x`` (N, d) about the centre."""
+        if self.shape == "ball":
+            return ball_profile(x, t, self.r0, self.dim, self.rho0, self.c0)
+        rho, u = slab_profile(x[:, 0], t, self.side, self.gamma, self.c0, self.rho0, self.u0)
+        v = np.zeros_like(x)
+        v[:, 0] = u
+        return rho, v
 
     def row(self, time: float, dimensions, x, v, rho=None) -> dict:
         """The frame's values by name (none outside the solution's window): ``time``, the
@@ -95,17 +78,18 @@ class ExactComparison:
         out = {"rho_error": float(np.mean(d)), "rho_error_rms": float(np.sqrt(np.mean(d * d))),
                "rho_error_max": float(np.max(d)),
                "u_error": float(np.mean(np.sqrt(np.sum(dv * dv, axis=1)))) / self.c0}
-        if self.smoothed is not None:
-            rho_bar = self.smoothed(xc, t)
+        if self.shape == "slab":
+            rho_bar = smoothed_slab_profile(xc[:, 0], t, self.side, self.gamma, self.kernel,
+                                            self.c0, self.rho0, self.u0)
             out["rho_smooth_error"] = float(np.mean(np.abs(rho - rho_bar))) / self.rho0
-        if self.centre is not None:
-            inner = self.centre(xc, t)
+        if self.shape == "slab" and self.u0 > 0.0:
+            inner = slab_centre(xc[:, 0], t, self.side, self.u0)
             out["rho_centre_error"] = float(np.mean(d[inner]))
             out["rho_centre_error_max"] = float(np.max(d[inner]))
             out["u_centre_error"] = float(np.mean(np.sqrt(np.sum(dv[inner] ** 2, axis=1)))) / self.c0
-        if self.r2 is not None:
+        if self.shape == "ball":
             r2 = float(np.mean(np.sum(xc * xc, axis=1)))
-            out["r2_error"] = r2 / float(self.r2(t)) - 1.0
+            out["r2_error"] = r2 / float(ball_r2(t, self.r0, self.dim, self.c0)) - 1.0
         return out
 
     def series(self, rows) -> dict:

@@ -78,6 +78,12 @@ def test_exact_scenes_compared_beside_equal_after(tmp_path, kw):
     assert attrs["analysis_beside_md"] == 1
     with h5py.File(tmp_path / "beside" / "results.h5") as f:
         assert {k: f["series"][k].attrs["units"] for k in keys} == units
+    # the comparison pickles (MDAnalysis's multiprocessing and dask backends need it)
+    import pickle
+
+    from pyspam.exact_analysis import ExactComparison
+
+    assert pickle.loads(pickle.dumps(ExactComparison(scene))).keys == keys
 
 
 def test_an_exact_scene_resumed_compares_its_earlier_frames_too(tmp_path):
