@@ -6,8 +6,11 @@ vacuum, rho = rho0 (2 - xi)^2 / 9 and u = (2/3)(c0 + s/t) for the paper's gas (R
 series hold ``rho_error`` (mean over particles of |rho_i - rho_exact(x_i)| / rho0) and ``u_error``;
 a rarefaction makes no entropy, so S_lag stays near its start while S_lab rises.
 
-    python examples/exact_slab.py            # L = 64, a few seconds
-    python examples/exact_slab.py --quick    # L = 32, about a second
+    python examples/exact_slab.py            # L = 64
+    python examples/exact_slab.py --quick    # L = 32
+
+Either takes 6-7 s on the project's slower 2-core machines (2026-12-21, ``/usr/bin/time``), most
+of it importing MDAnalysis, numba and matplotlib in the analysis process; the MD under a second.
 """
 
 from __future__ import annotations
