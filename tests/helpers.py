@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -43,3 +45,25 @@ def assert_identical_runs(out, whole) -> None:
     assert (out / dump).exists() == (whole / dump).exists()
     if (whole / dump).exists():
         assert (out / dump).read_bytes() == (whole / dump).read_bytes()
+
+
+def wait_for_frames(out, k, proc=None, engine="lammps", timeout=120) -> None:
+    """Wait until the run in ``out`` has checkpointed frame ``k`` (then it is mid-run, past that
+    frame); ``proc``, its process, must still be running meanwhile, if given."""
+    path = Path(out) / ("checkpoint.json" if engine == "lammps" else "checkpoint.npz")
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if proc is not None:
+            assert proc.poll() is None, proc.communicate()
+        try:
+            if engine == "lammps":
+                if json.loads(path.read_text())["frame"] >= k:
+                    return
+            else:
+                with np.load(path) as z:
+                    if len(z["frames"]) > k:
+                        return
+        except (OSError, ValueError, KeyError):
+            pass  # not written yet, or being replaced
+        time.sleep(0.02)
+    raise AssertionError(f"the run in {out} did not checkpoint frame {k} in {timeout} s")

@@ -14,7 +14,7 @@ import h5py
 import numpy as np
 import pytest
 
-from helpers import assert_identical_runs, run_cli
+from helpers import assert_identical_runs, run_cli, wait_for_frames
 from pyspam.analysis_worker import AnalysisFailed, ConcurrentAnalysis
 from pyspam.pair_spec import TableSpec
 from pyspam.results import read_results
@@ -90,8 +90,6 @@ def test_an_exact_scene_resumed_compares_its_earlier_frames_too(tmp_path):
     """A double rarefaction interrupted mid-run and resumed: the resumed run's analysis process
     reads the frames before the checkpoint back from the text dump and compares them with the
     exact solution as well; series and files bit for bit those of the uninterrupted run."""
-    import json
-
     args = ["expand", "--scene", "slab", "--side", "96", "--u0", "0.5", "--frames", "21",
             "--quiet"]
     p = run_cli(*args, "--out", tmp_path / "whole")
@@ -99,15 +97,7 @@ def test_an_exact_scene_resumed_compares_its_earlier_frames_too(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "pyspam.cli", *args, "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    t0 = time.time()
-    while time.time() - t0 < 120:
-        assert proc.poll() is None, proc.communicate()
-        try:
-            if json.loads((out / "checkpoint.json").read_text())["frame"] >= 3:
-                break
-        except (OSError, ValueError, KeyError):
-            pass
-        time.sleep(0.02)
+    wait_for_frames(out, 3, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err

@@ -3,7 +3,6 @@ the text dump's bytes are those LAMMPS writes itself, in every cell and dimensio
 analysis process did not format are formatted by the pipeline; a run killed outright resumes
 bit for bit; a damaged frame is refused by name."""
 
-import json
 import signal
 import struct
 import subprocess
@@ -13,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from helpers import assert_identical_runs, run_cli
+from helpers import assert_identical_runs, run_cli, wait_for_frames
 from pyspam.dump_frames import FRAMES_DIR, frame_steps, read_binary_frame
 from pyspam.errors import DumpError
 from pyspam.runs import expand
@@ -115,14 +114,7 @@ def test_killed_run_resumes_bit_for_bit(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "pyspam.cli", "expand", *map(str, args),
                              "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    t0 = time.time()
-    while time.time() - t0 < 120:
-        try:
-            if json.loads((out / "checkpoint.json").read_text())["frame"] >= 12:
-                break
-        except (OSError, ValueError, KeyError):
-            pass
-        time.sleep(0.02)
+    wait_for_frames(out, 12, proc)
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=60)
     assert not (out / "trajectory.lammpstrj").exists()  # the run never finished its dump

@@ -150,7 +150,8 @@ def test_bad_eos_input(tmp_path, capsys, args, needle):
 def test_eam_run_resumes_bit_for_bit(tmp_path):
     """An EAM run interrupted by a real signal and resumed (EAM is not in restart files: the pair
     is given again) gives the uninterrupted run's dump and series bit for bit."""
-    from test_faults import start, wait_for_frames
+    from helpers import wait_for_frames
+    from test_faults import start
 
     eos = ["--eos", "polytrope", "--gamma", "1.4"]
     whole = tmp_path / "whole"
@@ -159,7 +160,7 @@ def test_eam_run_resumes_bit_for_bit(tmp_path):
     assert p.returncode == 0, p.stderr
     out = tmp_path / "run"
     proc = start(out, *eos)
-    wait_for_frames(out, "lammps", 5, proc)
+    wait_for_frames(out, 5, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err

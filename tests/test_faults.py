@@ -5,12 +5,11 @@ import json
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
 
-from helpers import assert_identical_runs, run_cli, run_main
+from helpers import assert_identical_runs, run_cli, run_main, wait_for_frames
 from pyspam.results import read_results
 
 RUN = ["--side", 40, "--t-end", 2.0, "--frames", 41, "--quiet"]
@@ -20,27 +19,6 @@ def start(out, *extra):
     return subprocess.Popen([sys.executable, "-m", "pyspam.cli", "expand", *map(str, RUN),
                              *map(str, extra), "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-
-def wait_for_frames(out, engine, k, proc, timeout=120):
-    """Wait until the run has checkpointed frame k (then it is mid-run, past that frame)."""
-    path = out / ("checkpoint.json" if engine == "lammps" else "checkpoint.npz")
-    t0 = time.time()
-    while time.time() - t0 < timeout:
-        assert proc.poll() is None, proc.communicate()
-        if path.exists():
-            if engine == "lammps":
-                try:
-                    if json.loads(path.read_text())["frame"] >= k:
-                        return
-                except (ValueError, KeyError):
-                    pass
-            else:
-                with np.load(path) as z:
-                    if len(z["frames"]) > k:
-                        return
-        time.sleep(0.05)
-    raise AssertionError("the run did not get far enough")
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +37,7 @@ def uninterrupted(tmp_path_factory):
 def test_interrupt_keeps_work_and_resume_is_identical(tmp_path, uninterrupted, engine, sig):
     out = tmp_path / "run"
     proc = start(out, "--engine", engine)
-    wait_for_frames(out, engine, 3, proc)
+    wait_for_frames(out, 3, proc, engine)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 128 + sig, err
@@ -139,7 +117,7 @@ def test_hex_cell_resume_is_identical(tmp_path):
     assert p.returncode == 0, p.stderr
     out = tmp_path / "run"
     proc = start(out, "--cell", "hex")
-    wait_for_frames(out, "lammps", 5, proc)
+    wait_for_frames(out, 5, proc, "lammps")
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
