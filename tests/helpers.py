@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 import time
@@ -67,3 +68,15 @@ def wait_for_frames(out, k, proc=None, engine="lammps", timeout=120) -> None:
             pass  # not written yet, or being replaced
         time.sleep(0.02)
     raise AssertionError(f"the run in {out} did not checkpoint frame {k} in {timeout} s")
+
+
+def interrupt_at_frame(args, out, k, sig=signal.SIGINT) -> str:
+    """Run ``python -m pyspam.cli *args --out out``, send it ``sig`` once it has checkpointed
+    frame ``k``, check it ended with status 128 + sig; its stderr."""
+    proc = subprocess.Popen([sys.executable, "-m", "pyspam.cli", *map(str, args), "--out",
+                             str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wait_for_frames(out, k, proc)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + sig, err
+    return err

@@ -14,7 +14,7 @@ import h5py
 import numpy as np
 import pytest
 
-from helpers import assert_identical_runs, run_cli, wait_for_frames
+from helpers import assert_identical_runs, interrupt_at_frame, run_cli
 from pyspam.analysis_worker import AnalysisFailed, ConcurrentAnalysis
 from pyspam.pair_spec import TableSpec
 from pyspam.results import read_results
@@ -95,12 +95,7 @@ def test_an_exact_scene_resumed_compares_its_earlier_frames_too(tmp_path):
     p = run_cli(*args, "--out", tmp_path / "whole")
     assert p.returncode == 0, p.stderr
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "pyspam.cli", *args, "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    wait_for_frames(out, 3, proc)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
+    interrupt_at_frame(args, out, 3)
     p = run_cli("expand", "--resume", out, "--quiet")
     assert p.returncode == 0, p.stderr
     attrs, series = read_results(out / "results.h5")

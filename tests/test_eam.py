@@ -3,7 +3,6 @@ are the SPAM forces, the pressure of a uniform lattice is the equation of state'
 guard stops a run before it leaves the table, and an EAM run resumes bit for bit."""
 
 import json
-import signal
 
 import numpy as np
 import pytest
@@ -150,8 +149,8 @@ def test_bad_eos_input(tmp_path, capsys, args, needle):
 def test_eam_run_resumes_bit_for_bit(tmp_path):
     """An EAM run interrupted by a real signal and resumed (EAM is not in restart files: the pair
     is given again) gives the uninterrupted run's dump and series bit for bit."""
-    from helpers import wait_for_frames
-    from test_faults import start
+    from helpers import interrupt_at_frame
+    from test_faults import RUN
 
     eos = ["--eos", "polytrope", "--gamma", "1.4"]
     whole = tmp_path / "whole"
@@ -159,11 +158,7 @@ def test_eam_run_resumes_bit_for_bit(tmp_path):
                 "--out", whole)
     assert p.returncode == 0, p.stderr
     out = tmp_path / "run"
-    proc = start(out, *eos)
-    wait_for_frames(out, 5, proc)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
+    interrupt_at_frame(["expand", *RUN, *eos], out, 5)
     p = run_cli("expand", "--resume", out, "--quiet")
     assert p.returncode == 0, p.stderr
     assert_identical_runs(out, whole)
