@@ -242,8 +242,9 @@ def timestep_row(ts, x, v, kernel: Lucy, m: float, eos: EquationOfState,
                  grid_spacing: float | None, fields: dict | None = None) -> dict:
     """The :data:`PER_FRAME` values of one MDAnalysis Timestep ``ts`` whose particles have
     positions ``x`` and velocities ``v``: :func:`frame_quantities` with the box read from
-    ``ts.dimensions`` (``fields`` passed on), and the frame's step and time. :class:`SPAMAnalysis` and the concurrent
-    analysis (:mod:`pyspam.analysis_worker`) both compute a frame through this."""
+    ``ts.dimensions`` (``fields`` passed on), and the frame's step and time.
+    :class:`SPAMAnalysis` and the concurrent analysis (:mod:`pyspam.analysis_worker`) both
+    compute a frame through this."""
     if not ts.has_velocities:
         raise DumpError(f"dump: frame {ts.frame} has no velocities (the analysis needs vx, vy)")
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):

@@ -86,7 +86,8 @@ class ExactComparison:
             inner = slab_centre(xc[:, 0], t, self.side, self.u0)
             out["rho_centre_error"] = float(np.mean(d[inner]))
             out["rho_centre_error_max"] = float(np.max(d[inner]))
-            out["u_centre_error"] = float(np.mean(np.sqrt(np.sum(dv[inner] ** 2, axis=1)))) / self.c0
+            out["u_centre_error"] = float(np.mean(np.sqrt(np.sum(dv[inner] ** 2,
+                                                                 axis=1)))) / self.c0
         if self.shape == "ball":
             r2 = float(np.mean(np.sum(xc * xc, axis=1)))
             out["r2_error"] = r2 / float(ball_r2(t, self.r0, self.dim, self.c0)) - 1.0

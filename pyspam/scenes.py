@@ -409,12 +409,12 @@ class FreeExpansion(ReducedScene):
 
     def initial_internal_energy(self) -> float:
         """The SPAM internal energy of the initial lattice, self terms included."""
-        from .density_sum import NUMPY_MAX_N, lattice_density
-
         x = self.lattice()
-        if self.dim == 2 and not self.tilt and self.n <= NUMPY_MAX_N:
+        if self._density_in_numpy:
             # the compiled sums' bits in numpy: a scene is built in the pipeline's own process,
             # which would otherwise import numba for it (0.4-1.3 s, issue 17)
+            from .density_sum import lattice_density
+
             rho = lattice_density(x - self.box_lo, self.box_extent, self.kernel, self.m)
         else:
             from .fields import particle_fields  # numba's: imported where needed (issue 17)
@@ -442,10 +442,15 @@ class FreeExpansion(ReducedScene):
         rectangular box up to :data:`pyspam.density_sum.NUMPY_MAX_N` particles, whose densities
         :func:`pyspam.density_sum.lattice_density` gives with the compiled sums' bits); otherwise
         it loads numba's sums (the hexagonal cell, larger blocks) or scipy's pairs (3D)."""
+        return self.shape != "block" or self._density_in_numpy
+
+    @property
+    def _density_in_numpy(self) -> bool:
+        """Whether the lattice's densities come from :func:`pyspam.density_sum.lattice_density`
+        (a 2D rectangular box, N up to :data:`pyspam.density_sum.NUMPY_MAX_N`)."""
         from .density_sum import NUMPY_MAX_N
 
-        return self.shape != "block" or (self.dim == 2 and not self.tilt
-                                          and self.n <= NUMPY_MAX_N)
+        return self.dim == 2 and not self.tilt and self.n <= NUMPY_MAX_N
 
     def initial_state(self) -> InitialState:
         """Lattice positions and random velocities with total SPAM energy exactly N * energy (the
