@@ -1,6 +1,6 @@
 """Compare two run directories for issue 17's "nothing lost": every dataset of ``series`` in
 ``results.h5`` bit for bit, every attribute that is physics (not a wall time, version, command
-line or path), and the dump's bytes. Prints what differs (a series: by how much, against its
+line or path), and the dump's bytes (if either run has one). Prints what differs (a series: by how much, against its
 largest value, and from which frame); exit status 1 if anything does.
 
 Usage::
@@ -19,7 +19,7 @@ import numpy as np
 
 #: attributes that are not physics: timings, where and how the run was started
 SKIP = ("wall_", "peak_rss")
-SKIP_NAMES = {"command_line", "dump", "resumed"}
+SKIP_NAMES = {"command_line", "dump", "resumed", "us_per_step"}
 
 
 def digest(path: Path) -> str:
@@ -66,9 +66,11 @@ def main(argv=None) -> int:
             if not same:
                 bad.append(f"attribute {k}: {x!r} != {y!r}")
         n_series, n_attrs = len(a["series"]), len(keys)
-    da, db = digest(base / "trajectory.lammpstrj"), digest(new / "trajectory.lammpstrj")
+    dumps = [d / "trajectory.lammpstrj" for d in (base, new)]
+    da, db = (digest(d) if d.exists() else "none" for d in dumps)
     if da != db:
-        bad.append("trajectory.lammpstrj bytes differ")
+        bad.append("trajectory.lammpstrj bytes differ" if "none" not in (da, db)
+                   else "a trajectory dump is in one run only")
     for line in bad:
         print(line)
     print(f"{'DIFFERENT' if bad else 'identical'}: {n_series} series, {n_attrs} physics "

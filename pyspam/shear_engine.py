@@ -59,6 +59,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import LammpsError
+from .lammps_access import set_external_callback
 from .lammps_loop import ChunkActions, ChunkLoop
 from .lammps_session import LammpsSession, fill_template, setup_commands
 from .neighbours import wrap_positions
@@ -254,7 +255,7 @@ def _lammps_run(scene: Shear, run_dir: Path, x, v, *, rate: float, steps: int, p
         if ckpt is not None:
             cb.restore(ckpt["callback"])
             s.set_positions(ckpt["callback"]["x_by_id"])
-        s.lmp.set_fix_external_callback(FIX_ERGOSTAT, cb, None)
+        cb.c_function = set_external_callback(s.lmp, FIX_ERGOSTAT, cb, cb.access)
 
         actions = _ShearActions(s, run_dir, scene, cb, rate=rate, record=record, save=save,
                                 steps=steps, progress=progress, ck=(ck_step, ck_e, ck_pxy))

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .lammps_access import StepAccess
 from .numpy_shear import ShearGuard, constrain_full_step, half_kick_force, peculiar
 from .shear import QUANTITIES, Shear
 
@@ -55,6 +56,7 @@ class GaussianErgostat:
     def __init__(self, lmp, scene: Shear, rate: float, *, ylo: float = 0.0, ly: float | None = None,
                  ensemble: str | None = None, record: bool = True, remap: bool = True):
         self.lmp = lmp
+        self.access = StepAccess(lmp)
         ly = scene.box_side if ly is None else ly
         self.rate = rate
         self.dt = scene.dt
@@ -90,7 +92,7 @@ class GaussianErgostat:
         """Lees-Edwards velocity remap from the y image flags: ``v_x -= k rate Ly`` for an atom
         wrapped ``k`` times upward since the last call (LAMMPS wraps atoms at re-neighbouring and,
         without touching velocities, at box flips, so ``remap v`` would miss the latter)."""
-        image = self.lmp.numpy.extract_atom("image")[:nlocal].astype(np.int64)
+        image = self.access.vector("image", nlocal).astype(np.int64)
         iy = ((image >> self.img_bits) & self.img_mask) - self.img_max
         tag = np.asarray(tag[:nlocal]).reshape(-1)
         if not first:
@@ -142,24 +144,26 @@ class GaussianErgostat:
         self.sample_steps = [int(k) for k in state["sample_steps"]]
         self.held_force = np.asarray(state["held_force"], dtype=np.float64)
 
-    def __call__(self, caller, step, nlocal, tag, x, fext):
-        lmp = self.lmp
+    def __call__(self, step, nlocal, tag, x, fext):
+        """One step (registered with :func:`pyspam.lammps_access.set_external_callback`):
+        ``tag``, ``x`` and ``fext`` are views of the atom ids, positions and this fix's force."""
+        access = self.access
         if step == self.last_step:  # the set-up of a continued run
             if self.held_force is not None:
                 ids = np.asarray(tag[:nlocal]).reshape(-1)
-                lmp.numpy.extract_atom("f")[:nlocal, :2] = self.held_force[ids]
+                access.rows("f", nlocal)[:, :2] = self.held_force[ids]
                 fext[:, :] = 0.0
                 self.held_force = None
                 return
             raise RuntimeError("GaussianErgostat: a run was set up without hold_force()")
         self.calls += 1
-        v = lmp.numpy.extract_atom("v")[:nlocal, :2]
+        v = access.rows("v", nlocal)[:, :2]
         if self.remap:
             self._remap_velocities(tag, v, nlocal, self.last_step is None)
-        f = lmp.numpy.extract_atom("f")[:nlocal, :2]
+        f = access.rows("f", nlocal)[:, :2]
         xy = x[:nlocal, :2]
-        pe = float(lmp.extract_compute("thermo_pe", 0, 0))
-        vir = lmp.numpy.extract_compute("virial", 0, 1)
+        pe = access.scalar("thermo_pe")
+        vir = access.global_vector("virial", 6)
         vxx, vyy, vxy = (float(vir[0]) * self.volume, float(vir[1]) * self.volume,
                          float(vir[3]) * self.volume)
         m, rate = self.m, self.rate
@@ -193,7 +197,7 @@ class GaussianErgostat:
             failure = self.guard.check()
             if failure is not None and self.failure is None:
                 self.failure = (int(step), failure)
-                lmp.force_timeout()  # LAMMPS ends the run after this step
+                self.lmp.force_timeout()  # LAMMPS ends the run after this step
         if not self.record:
             return
         n = self.n

@@ -1,0 +1,109 @@
+"""Benchmark: the shear's cost per step and per process, this checkout against another, side by
+side.
+
+A ``pyspam shear`` step is LAMMPS's step plus the Gaussian ergostat, a Python callback of
+``fix external`` (:mod:`pyspam.shear_ergostat`); at the small N of Table I the callback is most
+of the step. This runs the same ``pyspam shear`` command from this checkout and from ``--base``
+(another checkout: ``git worktree add /tmp/base <commit>``; it is imported through
+``PYTHONPATH``, with this venv's packages), in alternating pairs whose order is drawn at random,
+each a fresh process timed from outside, and prints, per code, the medians and ranges of the
+whole process's wall time and of LAMMPS's microseconds per step (``us_per_step`` of
+``results.h5``: the shear's MD loop, callback included), and the per-round ratios
+(this / base). With ``--check`` it also compares the two runs of the first pair with
+``benchmarks/compare_runs.py`` (series, physics attributes and the start, bit for bit).
+
+Usage::
+
+    python benchmarks/shear_step_cost.py --base /tmp/base [--pairs 4] [--check]
+        [-- --rate 0.1 --time 50 --side 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+DEFAULT = ["--rate", "0.1", "--time", "50", "--side", "8"]
+
+
+def run(root: Path | None, args: list[str], out: Path) -> dict:
+    env = dict(os.environ)
+    if root is not None:
+        env["PYTHONPATH"] = str(root)
+    load = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    # from the run's parent directory: ``python -m`` puts its working directory first on sys.path,
+    # ahead of PYTHONPATH, so a checkout's root as working directory would win
+    p = subprocess.run([sys.executable, "-m", "pyspam.cli", "shear", *args, "--out", str(out),
+                        "--quiet"], env=env, cwd=out.parent, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if p.returncode != 0:
+        raise SystemExit(f"shear_step_cost: the run in {out} failed: {p.stderr.strip()}")
+    with h5py.File(out / "results.h5", "r") as f:
+        us = float(f.attrs["us_per_step"])
+    code = subprocess.run([sys.executable, "-c", "import pyspam; print(pyspam.__file__)"], env=env,
+                          cwd=out.parent, capture_output=True, text=True).stdout.strip()
+    if root is not None and not code.startswith(str(root)):
+        raise SystemExit(f"shear_step_cost: {root} was not the code run ({code})")
+    return {"wall": wall, "us": us, "load": load}
+
+
+def summary(values) -> str:
+    return f"{statistics.median(values):.3f} ({min(values):.3f}-{max(values):.3f})"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--base", required=True, type=Path, help="the other checkout's root")
+    p.add_argument("--pairs", type=int, default=4)
+    p.add_argument("--check", action="store_true", help="compare the first pair's runs")
+    p.add_argument("shear", nargs="*", default=DEFAULT, help="pyspam shear's arguments")
+    a = p.parse_args(argv)
+    if not (a.base / "pyspam" / "__init__.py").exists():
+        p.error(f"--base: {a.base} holds no pyspam checkout")
+    here = HERE.parent
+    rows = {"this": [], "base": []}
+    with tempfile.TemporaryDirectory(prefix="shear_cost_") as tmp:
+        tmp = Path(tmp)
+        run(here, a.shear, tmp / "warm")  # a first run: files into the page cache
+        for k in range(a.pairs):
+            order = ["this", "base"]
+            random.shuffle(order)
+            for who in order:
+                out = tmp / f"{who}-{k}"
+                rows[who].append(run(here if who == "this" else a.base, a.shear, out))
+            r = {w: rows[w][-1] for w in rows}
+            print(f"round {k + 1} ({order[0]} first, load {r['this']['load']:.2f}): "
+                  f"this {r['this']['wall']:.2f} s {r['this']['us']:.0f} us/step, "
+                  f"base {r['base']['wall']:.2f} s {r['base']['us']:.0f} us/step", flush=True)
+        if a.check:
+            c = subprocess.run([sys.executable, str(HERE / "compare_runs.py"), str(tmp / "base-0"),
+                                str(tmp / "this-0")], capture_output=True, text=True)
+            print("compare_runs:", c.stdout.strip().splitlines()[-1])
+            za, zb = (np.load(tmp / f"{w}-0" / "start.npz") for w in ("base", "this"))
+            print("start x, v identical:", all(np.array_equal(za[k], zb[k]) for k in ("x", "v")))
+    print(f"pyspam shear {' '.join(a.shear)}; {a.pairs} pairs")
+    print("| code | wall (s) | us/step |")
+    print("|---|---|---|")
+    for who in ("this", "base"):
+        print(f"| {who} | {summary([r['wall'] for r in rows[who]])} | "
+              f"{summary([r['us'] for r in rows[who]])} |")
+    wr = [t["wall"] / b["wall"] for t, b in zip(rows["this"], rows["base"])]
+    ur = [t["us"] / b["us"] for t, b in zip(rows["this"], rows["base"])]
+    print(f"| this / base | {summary(wr)} | {summary(ur)} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
