@@ -9,12 +9,14 @@ of the step. This runs the same ``pyspam shear`` command from this checkout and 
 each a fresh process timed from outside, and prints, per code, the medians and ranges of the
 whole process's wall time and of LAMMPS's microseconds per step (``us_per_step`` of
 ``results.h5``: the shear's MD loop, callback included), and the per-round ratios
-(this / base). With ``--check`` it also compares the two runs of the first pair with
+(this / base). With ``--callback`` each process also times the ergostat's own call
+(``GaussianErgostat.__call__``, wrapped with ``time.perf_counter``: the module's wrapping around
+it is then outside the figure). With ``--check`` it also compares the two runs of the first pair with
 ``benchmarks/compare_runs.py`` (series, physics attributes and the start, bit for bit).
 
 Usage::
 
-    python benchmarks/shear_step_cost.py --base /tmp/base [--pairs 4] [--check]
+    python benchmarks/shear_step_cost.py --base /tmp/base [--pairs 4] [--check] [--callback]
         [-- --rate 0.1 --time 50 --side 8]
 """
 
@@ -35,9 +37,25 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 DEFAULT = ["--rate", "0.1", "--time", "50", "--side", "8"]
+#: ``python -c`` program: pyspam shear ARGV with the ergostat's calls timed (us a call to stderr)
+TIMED = """import sys, time
+import pyspam.shear_ergostat as e
+from pyspam import cli
+call, acc = e.GaussianErgostat.__call__, [0.0, 0]
+def timed(self, *a):
+    t = time.perf_counter()
+    r = call(self, *a)
+    acc[0] += time.perf_counter() - t
+    acc[1] += 1
+    return r
+e.GaussianErgostat.__call__ = timed
+code = cli.main(sys.argv[1:])
+print("callback_us", acc[0] / max(acc[1], 1) * 1e6, file=sys.stderr)
+sys.exit(code)
+"""
 
 
-def run(root: Path | None, args: list[str], out: Path) -> dict:
+def run(root: Path | None, args: list[str], out: Path, callback: bool = False) -> dict:
     env = dict(os.environ)
     if root is not None:
         env["PYTHONPATH"] = str(root)
@@ -45,8 +63,9 @@ def run(root: Path | None, args: list[str], out: Path) -> dict:
     t0 = time.perf_counter()
     # from the run's parent directory: ``python -m`` puts its working directory first on sys.path,
     # ahead of PYTHONPATH, so a checkout's root as working directory would win
-    p = subprocess.run([sys.executable, "-m", "pyspam.cli", "shear", *args, "--out", str(out),
-                        "--quiet"], env=env, cwd=out.parent, capture_output=True, text=True)
+    head = [sys.executable, "-c", TIMED] if callback else [sys.executable, "-m", "pyspam.cli"]
+    p = subprocess.run([*head, "shear", *args, "--out", str(out), "--quiet"], env=env,
+                       cwd=out.parent, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     if p.returncode != 0:
         raise SystemExit(f"shear_step_cost: the run in {out} failed: {p.stderr.strip()}")
@@ -56,7 +75,10 @@ def run(root: Path | None, args: list[str], out: Path) -> dict:
                           cwd=out.parent, capture_output=True, text=True).stdout.strip()
     if root is not None and not code.startswith(str(root)):
         raise SystemExit(f"shear_step_cost: {root} was not the code run ({code})")
-    return {"wall": wall, "us": us, "load": load}
+    row = {"wall": wall, "us": us, "load": load}
+    if callback:
+        row["callback"] = float(p.stderr.split("callback_us")[-1].split()[0])
+    return row
 
 
 def summary(values) -> str:
@@ -66,23 +88,29 @@ def summary(values) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--base", required=True, type=Path, help="the other checkout's root")
+    p.add_argument("--this", type=Path, default=HERE.parent,
+                   help="this side's checkout (default the one holding this script)")
     p.add_argument("--pairs", type=int, default=4)
     p.add_argument("--check", action="store_true", help="compare the first pair's runs")
+    p.add_argument("--callback", action="store_true", help="also time the ergostat's own call")
     p.add_argument("shear", nargs="*", default=DEFAULT, help="pyspam shear's arguments")
     a = p.parse_args(argv)
-    if not (a.base / "pyspam" / "__init__.py").exists():
-        p.error(f"--base: {a.base} holds no pyspam checkout")
-    here = HERE.parent
+    for name in ("base", "this"):
+        if not (getattr(a, name) / "pyspam" / "__init__.py").exists():
+            p.error(f"--{name}: {getattr(a, name)} holds no pyspam checkout")
+    here = a.this.resolve()
     rows = {"this": [], "base": []}
     with tempfile.TemporaryDirectory(prefix="shear_cost_") as tmp:
         tmp = Path(tmp)
-        run(here, a.shear, tmp / "warm")  # a first run: files into the page cache
+        for who, root in (("this", here), ("base", a.base)):  # files into the page cache, and
+            run(root, a.shear, tmp / f"warm-{who}")  # numba's cache written in each checkout
         for k in range(a.pairs):
             order = ["this", "base"]
             random.shuffle(order)
             for who in order:
                 out = tmp / f"{who}-{k}"
-                rows[who].append(run(here if who == "this" else a.base, a.shear, out))
+                rows[who].append(run(here if who == "this" else a.base, a.shear, out,
+                                     a.callback))
             r = {w: rows[w][-1] for w in rows}
             print(f"round {k + 1} ({order[0]} first, load {r['this']['load']:.2f}): "
                   f"this {r['this']['wall']:.2f} s {r['this']['us']:.0f} us/step, "
@@ -94,14 +122,13 @@ def main(argv=None) -> int:
             za, zb = (np.load(tmp / f"{w}-0" / "start.npz") for w in ("base", "this"))
             print("start x, v identical:", all(np.array_equal(za[k], zb[k]) for k in ("x", "v")))
     print(f"pyspam shear {' '.join(a.shear)}; {a.pairs} pairs")
-    print("| code | wall (s) | us/step |")
-    print("|---|---|---|")
+    keys = ["wall", "us"] + (["callback"] if a.callback else [])
+    print("| code | wall (s) | us/step |" + (" callback us/call |" if a.callback else ""))
+    print("|---" * (len(keys) + 1) + "|")
     for who in ("this", "base"):
-        print(f"| {who} | {summary([r['wall'] for r in rows[who]])} | "
-              f"{summary([r['us'] for r in rows[who]])} |")
-    wr = [t["wall"] / b["wall"] for t, b in zip(rows["this"], rows["base"])]
-    ur = [t["us"] / b["us"] for t, b in zip(rows["this"], rows["base"])]
-    print(f"| this / base | {summary(wr)} | {summary(ur)} |")
+        print(f"| {who} | " + " | ".join(summary([r[k] for r in rows[who]]) for k in keys) + " |")
+    ratios = [summary([t[k] / b[k] for t, b in zip(rows["this"], rows["base"])]) for k in keys]
+    print("| this / base | " + " | ".join(ratios) + " |")
     return 0
 
 
