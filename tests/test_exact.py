@@ -343,6 +343,7 @@ def test_bad_ball_input(tmp_path, capsys, args, needle):
     assert not out.exists()
 
 
+@pytest.mark.slow  # twelve runs, 55-72 s; the scenes' own comparisons above stay in the default suite
 def test_bench_exact_quick(tmp_path, capsys):
     """pyspam bench exact --quick: the study's files, errors that fall from the coarse to the fine
     resolution (density L1 for every case, the ball's radius and Lagrange-Jacobi residual; the

@@ -13,11 +13,20 @@ from helpers import assert_identical_runs, run_cli, run_main, wait_for_frames
 from pyspam.results import read_results
 
 RUN = ["--side", 40, "--t-end", 2.0, "--frames", 41, "--quiet"]
+#: each engine's run: long enough to be interrupted after its third frame. The numpy engine is
+#: 3-4 times slower a step than LAMMPS at N = 1600 (20.4 s against 6.0 s for RUN, measured), so
+#: it runs N = 576, which takes about as long
+SIDE = {"lammps": 40, "numpy": 24}
 
 
-def start(out, *extra):
-    return subprocess.Popen([sys.executable, "-m", "pyspam.cli", "expand", *map(str, RUN),
-                             *map(str, extra), "--out", str(out)],
+def engine_run(engine: str) -> list:
+    """RUN at the engine's side (:data:`SIDE`), with ``--engine``."""
+    return ["--side", SIDE[engine], *RUN[2:], "--engine", engine]
+
+
+def start(out, *extra, engine="lammps"):
+    return subprocess.Popen([sys.executable, "-m", "pyspam.cli", "expand",
+                             *map(str, engine_run(engine)), *map(str, extra), "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -26,7 +35,7 @@ def uninterrupted(tmp_path_factory):
     out = {}
     for engine in ("lammps", "numpy"):
         d = tmp_path_factory.mktemp(f"whole-{engine}") / "run"
-        p = run_cli("expand", *RUN, "--engine", engine, "--out", d)
+        p = run_cli("expand", *engine_run(engine), "--out", d)
         assert p.returncode == 0, p.stderr
         out[engine] = d
     return out
@@ -36,7 +45,7 @@ def uninterrupted(tmp_path_factory):
                                          ("lammps", signal.SIGTERM)])
 def test_interrupt_keeps_work_and_resume_is_identical(tmp_path, uninterrupted, engine, sig):
     out = tmp_path / "run"
-    proc = start(out, "--engine", engine)
+    proc = start(out, engine=engine)
     wait_for_frames(out, 3, proc, engine)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
@@ -51,7 +60,7 @@ def test_interrupt_keeps_work_and_resume_is_identical(tmp_path, uninterrupted, e
     n = attrs["frames_analysed"]
     assert n >= 4 and len(series["S_lag"]) == n and attrs["last_step"] >= series["step"][-1]
     text = (out / "trajectory.lammpstrj").read_text()
-    assert text.count("ITEM: TIMESTEP") == n and len(text.splitlines()) == n * (1600 + 9)
+    assert text.count("ITEM: TIMESTEP") == n and len(text.splitlines()) == n * (SIDE[engine] ** 2 + 9)
     assert not list(out.glob(".*tmp*")) and not (out / "trajectory.lammpstrj.part").exists()
     # resume: the same results as the uninterrupted run, bit for bit
     p = run_cli("expand", "--resume", out, "--quiet")
@@ -69,14 +78,15 @@ def test_same_seed_same_bits(tmp_path, uninterrupted):
     """Determinism: the same parameters and seed give bit-identical series (serial, both engines);
     another seed does not."""
     for engine in ("lammps", "numpy"):
-        p = run_cli("expand", *RUN, "--engine", engine, "--out", tmp_path / engine)
+        p = run_cli("expand", *engine_run(engine), "--out", tmp_path / engine)
         assert p.returncode == 0, p.stderr
         _, a = read_results(tmp_path / engine / "results.h5")
         _, b = read_results(uninterrupted[engine] / "results.h5")
         for key in b:
             np.testing.assert_array_equal(a[key], b[key], err_msg=f"{engine} {key}")
-    p = run_cli("expand", *RUN, "--seed", 2, "--out", tmp_path / "seed2")
+    p = run_cli("expand", *engine_run("lammps"), "--seed", 2, "--out", tmp_path / "seed2")
     _, c = read_results(tmp_path / "seed2" / "results.h5")
+    _, b = read_results(uninterrupted["lammps"] / "results.h5")
     assert not np.array_equal(c["K_lab"], b["K_lab"])
 
 

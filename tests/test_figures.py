@@ -160,6 +160,7 @@ def test_hex_vs_square(dirs):
     assert png_ok(dirs[1] / "hex_vs_square.png")
 
 
+@pytest.mark.slow  # four 3D processes, 49 s in the suite; test_3d keeps a 3D rise of S_lag
 def test_expansion_3d_quick(dirs):
     """analysis/expansion_3d.py --quick (h = 3, 4; L = 8, 10): the 3D rise of S_lag is a good part
     of ln 8 and grows with h, energies are conserved, and the decomposition adds up."""

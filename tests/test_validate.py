@@ -134,7 +134,9 @@ def test_numpy_engine_expansion_shows_the_paper_picture(tmp_path, integrator):
 
 
 def test_cli_validate_and_engine_errors(tmp_path):
-    p = run_cli("validate", "--side", 16, "--out", tmp_path / "v")
+    # the command line's own path, in a small box (the fixture above is the side-16 validation;
+    # at side 8 every check passes too, in 31 s against 42 s, measured)
+    p = run_cli("validate", "--side", 8, "--out", tmp_path / "v")
     assert p.returncode == 0, p.stdout + p.stderr
     assert "PASS" in p.stdout and "FAIL" not in p.stdout
     for args, needle in [(["--engine", "gromacs"], "--engine must be one of lammps, numpy"),
