@@ -1,23 +1,26 @@
-"""Benchmark: the shear's cost per step and per process, this checkout against another, side by
-side.
+"""Benchmark: one ``pyspam`` command, this checkout against another, side by side: whole process,
+and for the shear its cost per step.
 
 A ``pyspam shear`` step is LAMMPS's step plus the Gaussian ergostat, a Python callback of
 ``fix external`` (:mod:`pyspam.shear_ergostat`); at the small N of Table I the callback is most
-of the step. This runs the same ``pyspam shear`` command from this checkout and from ``--base``
+of the step. This runs the same ``pyspam`` command (default a shear) from this checkout and from
+``--base``
 (another checkout: ``git worktree add /tmp/base <commit>``; it is imported through
 ``PYTHONPATH``, with this venv's packages), in alternating pairs whose order is drawn at random,
 each a fresh process timed from outside, and prints, per code, the medians and ranges of the
-whole process's wall time and of LAMMPS's microseconds per step (``us_per_step`` of
-``results.h5``: the shear's MD loop, callback included), and the per-round ratios
-(this / base). With ``--callback`` each process also times the ergostat's own call
+whole process's wall time, of its CPU time (user and system, the analysis process and MPI
+ranks included: every descendant the run waited for), and of the MD's time (a shear's microseconds per step, ``us_per_step``
+of ``results.h5``: its MD loop, callback included; another run's ``wall_md``), and the per-round
+ratios (this / base). With ``--callback`` each process also times the ergostat's own call
 (``GaussianErgostat.__call__``, wrapped with ``time.perf_counter``: the module's wrapping around
 it is then outside the figure). With ``--check`` it also compares the two runs of the first pair with
 ``benchmarks/compare_runs.py`` (series, physics attributes and the start, bit for bit).
 
 Usage::
 
-    python benchmarks/shear_step_cost.py --base /tmp/base [--pairs 4] [--check] [--callback]
-        [-- --rate 0.1 --time 50 --side 8]
+    python benchmarks/ab_checkouts.py --base /tmp/base [--pairs 4] [--check] [--callback]
+        [-- shear --rate 0.1 --time 50 --side 8]
+    python benchmarks/ab_checkouts.py --base /tmp/base -- expand --side 16 --frames 6
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import resource
 import statistics
 import subprocess
 import sys
@@ -36,8 +40,8 @@ import h5py
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-DEFAULT = ["--rate", "0.1", "--time", "50", "--side", "8"]
-#: ``python -c`` program: pyspam shear ARGV with the ergostat's calls timed (us a call to stderr)
+DEFAULT = ["shear", "--rate", "0.1", "--time", "50", "--side", "8"]
+#: ``python -c`` program: pyspam ARGV with the ergostat's calls timed (us a call to stderr)
 TIMED = """import sys, time
 import pyspam.shear_ergostat as e
 from pyspam import cli
@@ -60,22 +64,25 @@ def run(root: Path | None, args: list[str], out: Path, callback: bool = False) -
     if root is not None:
         env["PYTHONPATH"] = str(root)
     load = os.getloadavg()[0]
+    used = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     # from the run's parent directory: ``python -m`` puts its working directory first on sys.path,
     # ahead of PYTHONPATH, so a checkout's root as working directory would win
     head = [sys.executable, "-c", TIMED] if callback else [sys.executable, "-m", "pyspam.cli"]
-    p = subprocess.run([*head, "shear", *args, "--out", str(out), "--quiet"], env=env,
+    p = subprocess.run([*head, *args, "--out", str(out), "--quiet"], env=env,
                        cwd=out.parent, capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    now = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (now.ru_utime + now.ru_stime) - (used.ru_utime + used.ru_stime)
     if p.returncode != 0:
-        raise SystemExit(f"shear_step_cost: the run in {out} failed: {p.stderr.strip()}")
+        raise SystemExit(f"ab_checkouts: the run in {out} failed: {p.stderr.strip()}")
     with h5py.File(out / "results.h5", "r") as f:
-        us = float(f.attrs["us_per_step"])
+        md = float(f.attrs["us_per_step"] if "us_per_step" in f.attrs else f.attrs["wall_md"])
     code = subprocess.run([sys.executable, "-c", "import pyspam; print(pyspam.__file__)"], env=env,
                           cwd=out.parent, capture_output=True, text=True).stdout.strip()
     if root is not None and not code.startswith(str(root)):
-        raise SystemExit(f"shear_step_cost: {root} was not the code run ({code})")
-    row = {"wall": wall, "us": us, "load": load}
+        raise SystemExit(f"ab_checkouts: {root} was not the code run ({code})")
+    row = {"wall": wall, "cpu": cpu, "md": md, "load": load}
     if callback:
         row["callback"] = float(p.stderr.split("callback_us")[-1].split()[0])
     return row
@@ -93,7 +100,8 @@ def main(argv=None) -> int:
     p.add_argument("--pairs", type=int, default=4)
     p.add_argument("--check", action="store_true", help="compare the first pair's runs")
     p.add_argument("--callback", action="store_true", help="also time the ergostat's own call")
-    p.add_argument("shear", nargs="*", default=DEFAULT, help="pyspam shear's arguments")
+    p.add_argument("command", nargs="*", default=DEFAULT,
+                   help="the pyspam command and its arguments (without --out, --quiet)")
     a = p.parse_args(argv)
     for name in ("base", "this"):
         if not (getattr(a, name) / "pyspam" / "__init__.py").exists():
@@ -103,27 +111,30 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="shear_cost_") as tmp:
         tmp = Path(tmp)
         for who, root in (("this", here), ("base", a.base)):  # files into the page cache, and
-            run(root, a.shear, tmp / f"warm-{who}")  # numba's cache written in each checkout
+            run(root, a.command, tmp / f"warm-{who}")  # numba's cache written in each checkout
         for k in range(a.pairs):
             order = ["this", "base"]
             random.shuffle(order)
             for who in order:
                 out = tmp / f"{who}-{k}"
-                rows[who].append(run(here if who == "this" else a.base, a.shear, out,
+                rows[who].append(run(here if who == "this" else a.base, a.command, out,
                                      a.callback))
             r = {w: rows[w][-1] for w in rows}
             print(f"round {k + 1} ({order[0]} first, load {r['this']['load']:.2f}): "
-                  f"this {r['this']['wall']:.2f} s {r['this']['us']:.0f} us/step, "
-                  f"base {r['base']['wall']:.2f} s {r['base']['us']:.0f} us/step", flush=True)
+                  f"this {r['this']['wall']:.2f} s (MD {r['this']['md']:.4g}), "
+                  f"base {r['base']['wall']:.2f} s (MD {r['base']['md']:.4g})", flush=True)
         if a.check:
             c = subprocess.run([sys.executable, str(HERE / "compare_runs.py"), str(tmp / "base-0"),
                                 str(tmp / "this-0")], capture_output=True, text=True)
             print("compare_runs:", c.stdout.strip().splitlines()[-1])
-            za, zb = (np.load(tmp / f"{w}-0" / "start.npz") for w in ("base", "this"))
-            print("start x, v identical:", all(np.array_equal(za[k], zb[k]) for k in ("x", "v")))
-    print(f"pyspam shear {' '.join(a.shear)}; {a.pairs} pairs")
-    keys = ["wall", "us"] + (["callback"] if a.callback else [])
-    print("| code | wall (s) | us/step |" + (" callback us/call |" if a.callback else ""))
+            if (tmp / "this-0" / "start.npz").exists():  # a shear's melted start
+                za, zb = (np.load(tmp / f"{w}-0" / "start.npz") for w in ("base", "this"))
+                print("start x, v identical:",
+                      all(np.array_equal(za[k], zb[k]) for k in ("x", "v")))
+    print(f"pyspam {' '.join(a.command)}; {a.pairs} pairs")
+    keys = ["wall", "cpu", "md"] + (["callback"] if a.callback else [])
+    md = "us/step" if a.command[0] == "shear" else "MD (s)"
+    print(f"| code | wall (s) | CPU (s) | {md} |" + (" callback us/call |" if a.callback else ""))
     print("|---" * (len(keys) + 1) + "|")
     for who in ("this", "base"):
         print(f"| {who} | " + " | ".join(summary([r[k] for r in rows[who]]) for k in keys) + " |")
