@@ -41,7 +41,7 @@ EXAMPLES = {
         "pyspam analyze my.lammpstrj --h 4 --dt 0.01 --grid off --out my.h5",
         "pyspam analyze my.lammpstrj --out my.h5 --backend multiprocessing --workers 2"],
     "pyspam validate": [
-        "pyspam validate                       # N = 256, a few seconds (7 s here)",
+        "pyspam validate                       # N = 256, about 20 s here",
         "pyspam validate --side 24 --out runs/val24",
         "pyspam validate --eos polytrope --gamma 1.4    # LAMMPS's EAM against numpy",
         "pyspam validate --dim 3                        # the 3D ideal gas, N = 1000"],
@@ -50,10 +50,10 @@ EXAMPLES = {
         "pyspam bench accuracy --quick --out runs/accuracy",
         "pyspam bench exact --quick --out runs/exact"],
     "pyspam bench stability": [
-        "pyspam bench stability --quick --out runs/stability   # about 10 s",
+        "pyspam bench stability --quick --out runs/stability   # about 30 s",
         "pyspam bench stability --out runs/stability-full"],
     "pyspam bench exact": [
-        "pyspam bench exact --quick --out runs/exact       # two resolutions, seconds",
+        "pyspam bench exact --quick --out runs/exact       # two resolutions, about a minute",
         "pyspam bench exact --out docs/exact --force"],
     "pyspam bench accuracy": [
         "pyspam bench accuracy --quick --out runs/accuracy      # under two minutes",
@@ -242,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
     bs = bsub.add_parser("stability", help="stiff and extreme cases, each judged by its behaviour",
                          description="Run the named stiff and extreme cases and write a report "
                          "table (stability.csv, stability.md); exit status 1 if any behaves wrongly.")
-    bs.add_argument("--quick", action="store_true", help="small versions (about 10 s)")
+    bs.add_argument("--quick", action="store_true", help="small versions (about 30 s)")
     bs.add_argument("--out", required=True, metavar="DIR", help="directory for the report")
     bs.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     bs.set_defaults(run=_stability)

@@ -10,10 +10,11 @@ one pyspam promises (a clean result, or a clean one-line stop).
 from __future__ import annotations
 
 import csv
+import json
 import math
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -266,16 +267,33 @@ CASES = (case_dt_limit, case_stiff, case_hot_gas, case_coincident, case_tiny, ca
          case_boundary_crossing, case_long_run)
 
 
+def _plain(value):
+    """A JSON-ready copy of a detail (numpy scalars and arrays as Python numbers and lists)."""
+    return value.tolist() if hasattr(value, "tolist") else str(value)
+
+
+def read_stability(path) -> dict[str, list[Outcome]]:
+    """The rows of a ``stability.json`` (:func:`run_stability`), by case function name."""
+    data = json.loads(Path(path).read_text())
+    return {name: [Outcome(**row) for row in rows] for name, rows in data["cases"].items()}
+
+
 def run_stability(out=None, quick: bool = False, progress=print) -> list[Outcome]:
-    """Run every case; write ``stability.csv`` and ``stability.md`` into ``out`` if given."""
-    rows = []
+    """Run every case; write ``stability.csv``, ``stability.md`` and ``stability.json`` (every
+    row with its details, by case function name: :func:`read_stability`) into ``out`` if
+    given."""
+    rows, by_case = [], {}
     with tempfile.TemporaryDirectory() as tmp:
         for case in CASES:
             progress(f"{case.__name__} ...")
-            rows += case(Path(tmp) / case.__name__, quick)
+            by_case[case.__name__] = case(Path(tmp) / case.__name__, quick)
+            rows += by_case[case.__name__]
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
+        cases = {name: [asdict(r) for r in case_rows] for name, case_rows in by_case.items()}
+        (out / "stability.json").write_text(
+            json.dumps({"quick": quick, "cases": cases}, indent=1, default=_plain) + "\n")
         with open(out / "stability.csv", "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(["case", "run", "what happened", "figure", "behaviour"])

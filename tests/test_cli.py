@@ -54,13 +54,6 @@ def test_every_command_runs_its_own_function(command, runner):
     assert args.run is getattr(cli, runner)
 
 
-def test_bench_stability_runs_end_to_end(tmp_path, capsys):
-    code, out, err = run_main(["bench", "stability", "--quick", "--quiet", "--out",
-                               str(tmp_path / "st")], capsys)
-    assert code == 0, err
-    assert "behaved as promised" in out and (tmp_path / "st" / "stability.csv").exists()
-
-
 def test_help_examples_exist_for_every_parser():
     """No command without examples: every prog the parser builds is a key of EXAMPLES."""
     import argparse

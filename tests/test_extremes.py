@@ -4,8 +4,12 @@ Every bound is written here, not read from the case's own ``ok``: loosening a ca
 the package cannot make these tests pass.
 """
 
+import csv
+import json
+
 import pytest
 
+from helpers import run_cli
 from pyspam import extremes
 
 
@@ -89,9 +93,30 @@ CHECKS = {"case_dt_limit": check_dt_limit, "case_stiff": check_stiff,
           "case_boundary_crossing": check_boundary_crossing, "case_long_run": check_long_run}
 
 
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    """``pyspam bench stability --quick`` as a user runs it, once: the process, its report
+    directory and the rows of every case, read back from its stability.json."""
+    out = tmp_path_factory.mktemp("stability") / "st"
+    p = run_cli("bench", "stability", "--quick", "--quiet", "--out", out)
+    return p, out, extremes.read_stability(out / "stability.json")
+
+
+def test_the_study_runs_end_to_end(study):
+    p, out, by_case = study
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert p.stderr == ""  # --quiet
+    n = sum(len(rows) for rows in by_case.values())
+    assert f"{n} of {n} behaved as promised" in p.stdout
+    with open(out / "stability.csv", newline="") as fh:
+        assert len(list(csv.DictReader(fh))) == n
+    assert (out / "stability.md").read_text().count("\n") == n + 2
+    assert json.loads((out / "stability.json").read_text())["quick"] is True
+
+
 @pytest.mark.parametrize("case", extremes.CASES, ids=lambda c: c.__name__)
-def test_case_behaves(case, tmp_path):
-    CHECKS[case.__name__](case(tmp_path, quick=True))
+def test_case_behaves(case, study):
+    CHECKS[case.__name__](study[2][case.__name__])
 
 
 def test_every_case_has_its_bounds():

@@ -1,5 +1,8 @@
 """Cross-validation of LAMMPS against the numpy SPAM engine, and the numpy engine in the pipeline."""
 
+import csv
+from typing import NamedTuple
+
 import numpy as np
 import pytest
 
@@ -10,9 +13,26 @@ from pyspam.scenes import FreeExpansion
 from pyspam.validate import lyapunov_fit, validate
 
 
+class Row(NamedTuple):
+    """A check as ``validation.csv`` holds it (the figure to the 6 digits written there)."""
+
+    name: str
+    figure: float
+    bound: float | None
+    passed: bool | None
+
+
 @pytest.fixture(scope="module")
 def validation(tmp_path_factory):
-    return validate(16, tmp_path_factory.mktemp("val") / "v", progress=lambda m: None)
+    """``pyspam validate --side 16`` as a user runs it, in a process of its own, once: its
+    checks read back from the table it wrote, its run directory, and the process."""
+    run_dir = tmp_path_factory.mktemp("val") / "v"
+    p = run_cli("validate", "--side", 16, "--out", run_dir)
+    with open(run_dir / "validation.csv", newline="") as fh:
+        checks = [Row(r["check"], float(r["figure"]), float(r["bound"]) if r["bound"] else None,
+                      {"PASS": True, "FAIL": False}.get(r["status"]))
+                  for r in csv.DictReader(fh)]
+    return checks, run_dir, p
 
 
 #: each check's figure against a bound stated here, not read from pyspam's own pass flags (which
@@ -43,7 +63,10 @@ PINNED = {
 
 
 def test_every_check_passes(validation):
-    checks, run_dir = validation
+    checks, run_dir, p = validation
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "PASS" in p.stdout and "FAIL" not in p.stdout
+    assert f"{len(checks)} of {len(checks)} checks passed or informed, 0 failed" in p.stdout
     failed = [(c.name, c.figure, c.bound) for c in checks if c.passed is False]
     assert not failed
     by_name = {c.name: c.figure for c in checks}
@@ -96,13 +119,13 @@ def test_validate_eam_and_3d(tmp_path, kw, extra):
 
 def test_isomorphism_to_round_off(validation):
     """The SPAM form (numpy) and the pair potential (LAMMPS lepton) give the same forces."""
-    checks, _ = validation
+    checks, _, _ = validation
     lep = [c for c in checks if "lepton" in c.name and c.name.startswith("forces")]
     assert len(lep) == 2 and all(c.figure < 1e-13 for c in lep)
 
 
 def test_separation_grows_from_round_off(validation):
-    _, run_dir = validation
+    _, run_dir, _ = validation
     t, sep = np.loadtxt(run_dir / "separation.csv", delimiter=",", skiprows=1).T
     assert sep[0] == 0.0 and 0 < sep[1] < 1e-12
     assert sep[-1] > 100 * sep[1]  # chaos amplifies the round-off difference
@@ -133,12 +156,7 @@ def test_numpy_engine_expansion_shows_the_paper_picture(tmp_path, integrator):
     assert (rep.run_dir / "trajectory.lammpstrj").exists() and not (rep.run_dir / "in.lammps").exists()
 
 
-def test_cli_validate_and_engine_errors(tmp_path):
-    # the command line's own path, in a small box (the fixture above is the side-16 validation;
-    # at side 8 every check passes too, in 31 s against 42 s, measured)
-    p = run_cli("validate", "--side", 8, "--out", tmp_path / "v")
-    assert p.returncode == 0, p.stdout + p.stderr
-    assert "PASS" in p.stdout and "FAIL" not in p.stdout
+def test_cli_engine_errors(tmp_path):
     for args, needle in [(["--engine", "gromacs"], "--engine must be one of lammps, numpy"),
                          (["--integrator", "rk4"], "--integrator must be one the lammps engine offers"),
                          (["--engine", "numpy", "--integrator", "euler"],
