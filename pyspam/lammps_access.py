@@ -57,6 +57,8 @@ class StepAccess:
         held = self._views.get(name)
         if held is not None and held[0] == key:
             return held[1]
+        if rows == 0:  # no local atoms: LAMMPS may not have allocated the array at all
+            return np.empty((0, cols) if cols > 1 else 0, dtype=np.dtype(ctype))
         if not address:
             raise LammpsError(f"LAMMPS error: per-atom array {name!r} is not allocated")
         flat = np.ctypeslib.as_array((ctype * (rows * cols)).from_address(address))
@@ -67,6 +69,8 @@ class StepAccess:
     def rows(self, name: str, nlocal: int, pointer: int | None = None) -> np.ndarray:
         """The ``(nlocal, 3)`` view of per-atom array ``name`` (``x``, ``v``, ``f``), or of the
         ``double **`` at ``pointer`` (a ``fix external`` force array)."""
+        if pointer is None and name not in DOUBLE_ROWS:
+            raise ValueError(f"rows: name must be one of {', '.join(DOUBLE_ROWS)}, got {name!r}")
         pp = self._atom(self._handle, name.encode()) if pointer is None else pointer
         if not pp:
             raise LammpsError(f"LAMMPS error: no per-atom array {name!r}")
@@ -75,6 +79,8 @@ class StepAccess:
     def vector(self, name: str, nlocal: int, pointer: int | None = None) -> np.ndarray:
         """The ``(nlocal,)`` view of integer per-atom vector ``name`` (``id``, ``image``,
         ``type``), or of the one at ``pointer``."""
+        if name not in INT_VECTORS:
+            raise ValueError(f"vector: name must be one of {', '.join(INT_VECTORS)}, got {name!r}")
         p = self._atom(self._handle, name.encode()) if pointer is None else pointer
         return self._view(name, p, nlocal, self._int_types[name], 1)
 

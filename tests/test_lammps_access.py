@@ -68,8 +68,11 @@ def test_computes_read_bit_for_bit(lmp):
     assert np.array_equal(access.global_vector("virial", 6), vir[:6])
     with pytest.raises(LammpsError, match="LAMMPS error"):
         access.scalar("no_such_compute")
-    with pytest.raises(LammpsError, match="no per-atom array 'nonsense'"):
+    with pytest.raises(ValueError, match="rows: name must be one of x, v, f, got 'nonsense'"):
         access.rows("nonsense", 3)
+    with pytest.raises(ValueError, match="vector: name must be one of id, image, type"):
+        access.vector("x", 3)
+    assert access.rows("x", 0).shape == (0, 3) and access.vector("id", 0).shape == (0,)
 
 
 def test_an_external_callback_sees_the_state_and_its_force_acts(lmp):
