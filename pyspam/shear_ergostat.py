@@ -15,6 +15,9 @@ scheme and why it is stable, in :mod:`pyspam.numpy_shear`.
   at eps = 0.1 it wiped out the shear stress (eta 0.0013 instead of 0.307 at t = 3000, exit
   status 0). LAMMPS's energy and virial are tallied every step (``fix ave/time 1 1 1``) so that
   the callback can read them.
+* Its reads of LAMMPS (velocities, forces, image flags, the energy and virial) go through
+  :class:`pyspam.lammps_access.StepAccess`, views kept between steps: at N = 64 the LAMMPS
+  module's own wrapping of those reads was about a third of a step.
 * The guard (:class:`pyspam.numpy_shear.ShearGuard`), kept by every run (the melt too): the
   energy-balance identity ``<zeta>/<zeta_G> - 1`` over the run so far (at most 1e-3), the energy
   error of a single step (rms over a sample, at most 1e-5 of the total energy) and the total
@@ -56,7 +59,8 @@ class GaussianErgostat:
     def __init__(self, lmp, scene: Shear, rate: float, *, ylo: float = 0.0, ly: float | None = None,
                  ensemble: str | None = None, record: bool = True, remap: bool = True):
         self.lmp = lmp
-        self.access = StepAccess(lmp)
+        self.access = StepAccess(lmp)  # the step's arrays and computes, through kept views
+        self.c_function = None  # the C callback LAMMPS calls, kept alive here once registered
         ly = scene.box_side if ly is None else ly
         self.rate = rate
         self.dt = scene.dt
