@@ -14,8 +14,8 @@ from pyspam.results import read_results
 
 RUN = ["--side", 40, "--t-end", 2.0, "--frames", 41, "--quiet"]
 #: each engine's run: long enough to be interrupted after its third frame. The numpy engine is
-#: 3-4 times slower a step than LAMMPS at N = 1600 (20.4 s against 6.0 s for RUN, measured), so
-#: it runs N = 576, which takes about as long
+#: 3-4 times slower a step than LAMMPS at N = 1600 (MD 20.4 s against 6.0 s for RUN, measured),
+#: so it runs N = 576 (MD 5.7 s, measured)
 SIDE = {"lammps": 40, "numpy": 24}
 
 
