@@ -10,17 +10,15 @@ entropies with 2 ranks, none at all in the float32 dump with 2 threads; over a w
 N = 1024 (128 time units): 1e-13 and 8e-10.
 """
 
-import json
 import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
 
-from helpers import run_cli
+from helpers import run_cli, wait_for_frames
 from pyspam.results import read_results
 from pyspam.runs import expand
 from pyspam.scenes import FreeExpansion
@@ -109,18 +107,9 @@ def test_interrupt_and_resume_under_mpi(tmp_path):
     cut = tmp_path / "cut"
     proc = subprocess.Popen([sys.executable, "-m", "pyspam.cli", *map(str, args), "--out",
                              str(cut)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        try:
-            if json.loads((cut / "checkpoint.json").read_text())["frame"] >= 3:
-                break
-        except (OSError, ValueError):
-            pass
-        time.sleep(0.05)
+    wait_for_frames(cut, 3, proc)  # the run must still be going then (else the test fails)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    if proc.returncode == 0:
-        pytest.skip("the run ended before the signal arrived (a very fast machine)")
     assert proc.returncode == 130, err
     assert "resume with: pyspam expand --resume" in err and len(err.strip().splitlines()) == 1
     attrs, series = read_results(cut / "results.h5")
