@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import signal
 import subprocess
@@ -15,11 +17,34 @@ from pyspam import cli
 from pyspam.results import read_results
 
 
+#: ``pyspam expand`` arguments of a run long enough to be stopped by a signal sent once it has
+#: checkpointed an early frame: N = 784 to t = 2 tau in 41 frames, MD 2.1 s here, 50 ms a frame,
+#: so 1.8 s of MD is still to run after frame 5 against the 20 ms the tests poll at
+INTERRUPTIBLE = ["--side", 28, "--t-end", 2.0, "--frames", 41, "--quiet"]
+
+
 def run_cli(*args, cwd=None):
     """Run ``pyspam`` as a user would (a fresh Python process); return the CompletedProcess. For
     what needs a process of its own: signals, MPI, the whole start-up."""
     return subprocess.run([sys.executable, "-m", "pyspam.cli", *map(str, args)], cwd=cwd,
                           capture_output=True, text=True, timeout=600)
+
+
+def run_here(*args, cwd=None):
+    """``pyspam ARGS`` in this process, through :func:`pyspam.cli.main` as the console script calls
+    it; a CompletedProcess as :func:`run_cli` returns. For a run that needs no process of its own
+    (an uninterrupted reference, a resume): the imports and the analysis worker, kept between
+    runs, are paid once per test process rather than once per run (a fresh `pyspam expand --side 8
+    --t-end 0.1` takes 5.1-5.4 s of wall time and 6.1-6.2 s of CPU here, nearly all start-up)."""
+    argv = [str(a) for a in args]
+    out, err = io.StringIO(), io.StringIO()
+    with (contextlib.chdir(cwd or "."), contextlib.redirect_stdout(out),
+          contextlib.redirect_stderr(err)):
+        try:
+            code = cli.main(argv)
+        except SystemExit as exc:  # argparse's own exit (usage errors)
+            code = exc.code
+    return subprocess.CompletedProcess(["pyspam", *argv], code, out.getvalue(), err.getvalue())
 
 
 def run_main(argv, capsys):
@@ -48,26 +73,34 @@ def assert_identical_runs(out, whole) -> None:
         assert (out / dump).read_bytes() == (whole / dump).read_bytes()
 
 
-def wait_for_frames(out, k, proc=None, engine="lammps", timeout=120) -> None:
-    """Wait until the run in ``out`` has checkpointed frame ``k`` (then it is mid-run, past that
-    frame); ``proc``, its process, must still be running meanwhile, if given."""
-    path = Path(out) / ("checkpoint.json" if engine == "lammps" else "checkpoint.npz")
+def wait_for(condition, proc=None, timeout=120, what="the run did not get far enough") -> None:
+    """Wait until ``condition()`` holds; ``proc``, the run's process, must still be running
+    meanwhile, if given (so the condition was met mid-run)."""
     t0 = time.time()
     while time.time() - t0 < timeout:
         if proc is not None:
             assert proc.poll() is None, proc.communicate()
+        if condition():
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"{what} in {timeout} s")
+
+
+def wait_for_frames(out, k, proc=None, engine="lammps", timeout=120) -> None:
+    """Wait until the run in ``out`` has checkpointed frame ``k`` (then it is mid-run, past that
+    frame); ``proc``, its process, must still be running meanwhile, if given."""
+    path = Path(out) / ("checkpoint.json" if engine == "lammps" else "checkpoint.npz")
+
+    def done() -> bool:
         try:
             if engine == "lammps":
-                if json.loads(path.read_text())["frame"] >= k:
-                    return
-            else:
-                with np.load(path) as z:
-                    if len(z["frames"]) > k:
-                        return
+                return json.loads(path.read_text())["frame"] >= k
+            with np.load(path) as z:
+                return len(z["frames"]) > k
         except (OSError, ValueError, KeyError):
-            pass  # not written yet, or being replaced
-        time.sleep(0.02)
-    raise AssertionError(f"the run in {out} did not checkpoint frame {k} in {timeout} s")
+            return False  # not written yet, or being replaced
+
+    wait_for(done, proc, timeout, f"the run in {out} did not checkpoint frame {k}")
 
 
 def interrupt_at_frame(args, out, k, sig=signal.SIGINT) -> str:

@@ -145,13 +145,13 @@ def test_dim3_over_mpi_ranks_equals_serial(tmp_path):
     """--dim 3 --np 2: the ranks rebuild the EAM spec from the job file with its 3D kernel (a 2D
     kernel there once gave wrong densities, which the density guard stopped at step 1), and the
     energies equal the serial run's to round-off."""
-    from helpers import run_cli
+    from helpers import run_cli, run_here
 
     common = ["expand", "--dim", 3, "--side", 10, "--h", 4, "--t-end", 0.3, "--frames", 4,
               "--quiet"]
     series = {}
     for name, extra in (("serial", []), ("np2", ["--np", 2])):
-        p = run_cli(*common, *extra, "--out", tmp_path / name)
+        p = (run_cli if extra else run_here)(*common, *extra, "--out", tmp_path / name)
         assert p.returncode == 0, p.stderr
         _, series[name] = read_results(tmp_path / name / "results.h5")
     for key in ("E_internal", "K_lab", "S_lag"):

@@ -14,7 +14,7 @@ import h5py
 import numpy as np
 import pytest
 
-from helpers import assert_identical_runs, interrupt_at_frame, run_cli
+from helpers import INTERRUPTIBLE, assert_identical_runs, interrupt_at_frame, run_cli, run_here
 from pyspam.analysis_worker import AnalysisFailed, ConcurrentAnalysis
 from pyspam.pair_spec import TableSpec
 from pyspam.results import read_results
@@ -48,8 +48,8 @@ def test_beside_equals_after_and_analyze(tmp_path, engine):
     # the worker's figure, prepared while the MD ran, is the one drawn fresh after it
     assert ((tmp_path / "beside" / "entropy.png").read_bytes()
             == (tmp_path / "after" / "entropy.png").read_bytes())
-    p = run_cli("analyze", tmp_path / "beside" / "trajectory.lammpstrj", "--h", 6, "--dt", 0.05,
-                "--tau", scene.tau, "--out", tmp_path / "again.h5", "--quiet")
+    p = run_here("analyze", tmp_path / "beside" / "trajectory.lammpstrj", "--h", 6, "--dt", 0.05,
+                 "--tau", scene.tau, "--out", tmp_path / "again.h5", "--quiet")
     assert p.returncode == 0, p.stderr
     _, again = read_results(tmp_path / "again.h5")
     _same({k: series[k] for k in again}, again)
@@ -92,11 +92,11 @@ def test_an_exact_scene_resumed_compares_its_earlier_frames_too(tmp_path):
     exact solution as well; series and files bit for bit those of the uninterrupted run."""
     args = ["expand", "--scene", "slab", "--side", "96", "--u0", "0.5", "--frames", "21",
             "--quiet"]
-    p = run_cli(*args, "--out", tmp_path / "whole")
+    p = run_here(*args, "--out", tmp_path / "whole")
     assert p.returncode == 0, p.stderr
     out = tmp_path / "run"
     interrupt_at_frame(args, out, 3)
-    p = run_cli("expand", "--resume", out, "--quiet")
+    p = run_here("expand", "--resume", out, "--quiet")
     assert p.returncode == 0, p.stderr
     attrs, series = read_results(out / "results.h5")
     assert attrs["resumed"] == 1 and attrs["analysis_beside_md"] == 1
@@ -156,7 +156,7 @@ def _children(pid: int) -> list[int]:
 
 def test_killed_analysis_is_one_line_and_its_command_redoes_it(tmp_path):
     out = tmp_path / "run"
-    args = ["--side", 40, "--t-end", 2.0, "--frames", 41, "--quiet"]
+    args = INTERRUPTIBLE
     proc = subprocess.Popen([sys.executable, "-m", "pyspam.cli", "expand", *map(str, args),
                              "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
@@ -180,10 +180,10 @@ def test_killed_analysis_is_one_line_and_its_command_redoes_it(tmp_path):
     redo = line.split("re-run the analysis alone with: ", 1)[1]
     argv = shlex.split(redo)
     assert argv[:2] == ["pyspam", "analyze"]
-    p = run_cli(*argv[1:], "--quiet")
+    p = run_here(*argv[1:], "--quiet")
     assert p.returncode == 0, p.stderr
     whole = tmp_path / "whole"
-    p = run_cli("expand", *args, "--out", whole)
+    p = run_here("expand", *args, "--out", whole)
     assert p.returncode == 0, p.stderr
     _, redone = read_results(out / "results.h5")
     _, series = read_results(whole / "results.h5")
@@ -199,7 +199,7 @@ def test_two_ranks_over_an_old_run(tmp_path):
         p = run_cli(*args, "--np", 2, *extra)
         assert p.returncode == 0, p.stderr
     serial = tmp_path / "serial"
-    p = run_cli(*args[:-1], serial, "--np", 1)
+    p = run_here(*args[:-1], serial, "--np", 1)
     assert p.returncode == 0, p.stderr
     _, a = read_results(out / "results.h5")
     _, b = read_results(serial / "results.h5")

@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from helpers import assert_identical_runs, run_cli, wait_for_frames
+from helpers import assert_identical_runs, run_here, wait_for, wait_for_frames
 from pyspam.dump_frames import FRAMES_DIR, frame_steps, read_binary_frame
 from pyspam.errors import DumpError
 from pyspam.runs import expand
@@ -106,24 +106,28 @@ def test_binary_frame_read_exactly_and_damage_refused(tmp_path):
 
 def test_killed_run_resumes_bit_for_bit(tmp_path):
     """SIGKILL of the pipeline (a lost job): the analysis process ends with it, binary frames
-    and a text dump maybe cut mid-frame are left; resume formats the frames up to the checkpoint,
+    and a begun text dump, maybe cut mid-frame, are left; resume formats the frames up to the checkpoint,
     drops the later ones, and gives the uninterrupted run's results and dump bytes."""
+    # N = 1600, MD 5.9 s here: the analysis process, its imports paid, starts formatting the
+    # frames as text at frame 26-28 of 41 (measured), so the kill finds frames of both kinds
     args = ["--side", 40, "--t-end", 2.0, "--frames", 41, "--quiet"]
     whole = tmp_path / "whole"
-    assert run_cli("expand", *args, "--out", whole).returncode == 0
+    assert run_here("expand", *args, "--out", whole).returncode == 0
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "pyspam.cli", "expand", *map(str, args),
                              "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    part = out / "trajectory.lammpstrj.part"
     wait_for_frames(out, 12, proc)
+    wait_for(lambda: part.exists() and part.stat().st_size > 0, proc,
+             what="the analysis process did not start the text dump mid-run")
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=60)
     assert not (out / "trajectory.lammpstrj").exists()  # the run never finished its dump
     # the analysis process died with the pipeline: nothing formats frames behind resume's back
-    left, part = frame_steps(out), out / "trajectory.lammpstrj.part"
-    size = part.stat().st_size if part.exists() else 0
+    left, size = frame_steps(out), part.stat().st_size
     time.sleep(1.0)
     assert frame_steps(out) == left and (part.stat().st_size if part.exists() else 0) == size
-    p = run_cli("expand", "--resume", out, "--quiet")
+    p = run_here("expand", "--resume", out, "--quiet")
     assert p.returncode == 0, p.stderr
     assert_identical_runs(out, whole)
     assert not (out / FRAMES_DIR).exists()

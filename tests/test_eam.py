@@ -149,17 +149,15 @@ def test_bad_eos_input(tmp_path, capsys, args, needle):
 def test_eam_run_resumes_bit_for_bit(tmp_path):
     """An EAM run interrupted by a real signal and resumed (EAM is not in restart files: the pair
     is given again) gives the uninterrupted run's dump and series bit for bit."""
-    from helpers import interrupt_at_frame
-    from test_faults import RUN
+    from helpers import INTERRUPTIBLE, interrupt_at_frame, run_here
 
     eos = ["--eos", "polytrope", "--gamma", "1.4"]
     whole = tmp_path / "whole"
-    p = run_cli("expand", "--side", 40, "--t-end", 2.0, "--frames", 41, "--quiet", *eos,
-                "--out", whole)
+    p = run_here("expand", *INTERRUPTIBLE, *eos, "--out", whole)
     assert p.returncode == 0, p.stderr
     out = tmp_path / "run"
-    interrupt_at_frame(["expand", *RUN, *eos], out, 5)
-    p = run_cli("expand", "--resume", out, "--quiet")
+    interrupt_at_frame(["expand", *INTERRUPTIBLE, *eos], out, 5)
+    p = run_here("expand", "--resume", out, "--quiet")
     assert p.returncode == 0, p.stderr
     assert_identical_runs(out, whole)
 
@@ -167,11 +165,13 @@ def test_eam_run_resumes_bit_for_bit(tmp_path):
 def test_eam_over_mpi_ranks_and_threads(tmp_path):
     """--np 2 and --threads 2 run the EAM table too (eam/alloy/omp; the spec reaches the ranks
     through the job file) and give the serial run's energies to round-off over a short run."""
-    common = ["expand", "--eos", "polytrope", "--gamma", 1.4, "--side", 48, "--t-end", 0.25,
+    from helpers import run_here
+
+    common = ["expand", "--eos", "polytrope", "--gamma", 1.4, "--side", 32, "--t-end", 0.25,
               "--frames", 4, "--quiet"]
     series = {}
     for name, extra in (("serial", []), ("np2", ["--np", 2]), ("threads2", ["--threads", 2])):
-        p = run_cli(*common, *extra, "--out", tmp_path / name)
+        p = (run_cli if extra else run_here)(*common, *extra, "--out", tmp_path / name)
         assert p.returncode == 0, p.stderr
         attrs, series[name] = read_results(tmp_path / name / "results.h5")
         assert attrs["pair_style"] == "eam/alloy"

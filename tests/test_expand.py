@@ -6,7 +6,7 @@ import h5py
 import numpy as np
 import pytest
 
-from helpers import run_cli, run_main
+from helpers import run_cli, run_here, run_main
 from pyspam.analysis import SERIES
 from pyspam.results import read_results
 
@@ -70,8 +70,8 @@ def test_cli_expand_and_analyze(tmp_path):
 def test_reversal_check_reported(tmp_path, engine, integrator, bound):
     """--reversal K: the paper's accuracy check, stored and printed beside the energy error.
     Verlet returns to round-off; RK4's error is its truncation error (small but not round-off)."""
-    p = run_cli("expand", "--side", 10, "--t-end", 0.2, "--frames", 2, "--engine", engine,
-                "--integrator", integrator, "--reversal", 100, "--out", tmp_path / "r", "--quiet")
+    p = run_here("expand", "--side", 10, "--t-end", 0.2, "--frames", 2, "--engine", engine,
+                 "--integrator", integrator, "--reversal", 100, "--out", tmp_path / "r", "--quiet")
     assert p.returncode == 0, p.stderr
     attrs, _ = read_results(tmp_path / "r" / "results.h5")
     assert attrs["reversal_steps"] == 100 and 0 <= attrs["reversal_error"] < bound
@@ -83,27 +83,27 @@ def test_reversal_check_reported(tmp_path, engine, integrator, bound):
 def test_default_and_relative_run_directories(tmp_path):
     """Without --out, a new runs/expand-L<side>-NNN under the working directory; never reused."""
     for k in (1, 2):
-        p = run_cli("expand", "--side", 8, "--t-end", 0.1, "--frames", 2, "--quiet", cwd=tmp_path)
+        p = run_here("expand", "--side", 8, "--t-end", 0.1, "--frames", 2, "--quiet", cwd=tmp_path)
         assert p.returncode == 0, p.stderr
         assert (tmp_path / "runs" / f"expand-L8-{k:03d}" / "results.h5").exists()
-    p = run_cli("expand", "--side", 8, "--t-end", 0.1, "--frames", 2, "--quiet", "--out", "rel",
-                cwd=tmp_path)
+    p = run_here("expand", "--side", 8, "--t-end", 0.1, "--frames", 2, "--quiet", "--out", "rel",
+                 cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     assert (tmp_path / "rel" / "entropy.png").exists()
 
 
 def test_existing_output_is_never_overwritten(tmp_path):
     out = tmp_path / "run"
-    assert run_cli("expand", "--side", 8, "--t-end", 0.1, "--frames", 2, "--out", out,
-                   "--quiet").returncode == 0
+    assert run_here("expand", "--side", 8, "--t-end", 0.1, "--frames", 2, "--out", out,
+                    "--quiet").returncode == 0
     before = (out / "results.h5").read_bytes()
     p = run_cli("expand", "--side", 8, "--t-end", 0.1, "--frames", 2, "--out", out, "--quiet")
     assert p.returncode == 2 and "--force" in p.stderr and len(p.stderr.splitlines()) == 1
     assert (out / "results.h5").read_bytes() == before
-    p = run_cli("expand", "--side", 8, "--t-end", 0.1, "--frames", 2, "--out", out, "--quiet",
-                "--force")
+    p = run_here("expand", "--side", 8, "--t-end", 0.1, "--frames", 2, "--out", out, "--quiet",
+                 "--force")
     assert p.returncode == 0, p.stderr
-    p = run_cli("analyze", out / "trajectory.lammpstrj", "--out", out / "results.h5")
+    p = run_here("analyze", out / "trajectory.lammpstrj", "--out", out / "results.h5")
     assert p.returncode == 2 and "exists" in p.stderr
 
 

@@ -9,14 +9,14 @@ import sys
 import numpy as np
 import pytest
 
-from helpers import assert_identical_runs, run_cli, run_main, wait_for_frames
+from helpers import INTERRUPTIBLE, assert_identical_runs, run_cli, run_here, run_main, wait_for_frames
 from pyspam.results import read_results
 
-RUN = ["--side", 40, "--t-end", 2.0, "--frames", 41, "--quiet"]
+RUN = INTERRUPTIBLE
 #: each engine's run: long enough to be interrupted after its third frame. The numpy engine is
-#: 3-4 times slower a step than LAMMPS at N = 1600 (MD 20.4 s against 6.0 s for RUN, measured),
-#: so it runs N = 576 (MD 5.7 s, measured)
-SIDE = {"lammps": 40, "numpy": 24}
+#: 3-4 times slower a step than LAMMPS at N = 1600 (MD 20.4 s against 6.0 s, measured), so it
+#: runs N = 576 (MD 5.7 s, measured) against LAMMPS's N = 784 (MD 2.1 s)
+SIDE = {"lammps": INTERRUPTIBLE[1], "numpy": 24}
 
 
 def engine_run(engine: str) -> list:
@@ -35,7 +35,7 @@ def uninterrupted(tmp_path_factory):
     out = {}
     for engine in ("lammps", "numpy"):
         d = tmp_path_factory.mktemp(f"whole-{engine}") / "run"
-        p = run_cli("expand", *engine_run(engine), "--out", d)
+        p = run_here("expand", *engine_run(engine), "--out", d)
         assert p.returncode == 0, p.stderr
         out[engine] = d
     return out
@@ -75,8 +75,9 @@ def test_interrupt_keeps_work_and_resume_is_identical(tmp_path, uninterrupted, e
 
 
 def test_same_seed_same_bits(tmp_path, uninterrupted):
-    """Determinism: the same parameters and seed give bit-identical series (serial, both engines);
-    another seed does not."""
+    """Determinism: the same parameters and seed give bit-identical series (serial, both engines),
+    in a fresh process as in the test process that ran the reference after other runs; another
+    seed does not."""
     for engine in ("lammps", "numpy"):
         p = run_cli("expand", *engine_run(engine), "--out", tmp_path / engine)
         assert p.returncode == 0, p.stderr
@@ -84,7 +85,8 @@ def test_same_seed_same_bits(tmp_path, uninterrupted):
         _, b = read_results(uninterrupted[engine] / "results.h5")
         for key in b:
             np.testing.assert_array_equal(a[key], b[key], err_msg=f"{engine} {key}")
-    p = run_cli("expand", *engine_run("lammps"), "--seed", 2, "--out", tmp_path / "seed2")
+    p = run_here("expand", *engine_run("lammps"), "--seed", 2, "--out", tmp_path / "seed2")
+    assert p.returncode == 0, p.stderr
     _, c = read_results(tmp_path / "seed2" / "results.h5")
     _, b = read_results(uninterrupted["lammps"] / "results.h5")
     assert not np.array_equal(c["K_lab"], b["K_lab"])
@@ -93,7 +95,7 @@ def test_same_seed_same_bits(tmp_path, uninterrupted):
 def test_results_record_how_to_rerun(uninterrupted):
     attrs, _ = read_results(uninterrupted["lammps"] / "results.h5")
     spec = json.loads((uninterrupted["lammps"] / "run.json").read_text())
-    assert spec["scene"]["side"] == 40 and spec["options"]["engine"] == "lammps"
+    assert spec["scene"]["side"] == SIDE["lammps"] and spec["options"]["engine"] == "lammps"
     for key in ("side", "h", "dt", "t_end_tau", "frames", "seed", "energy_per_particle",
                 "grid_spacing", "engine", "integrator", "pair", "command_line"):
         assert key in attrs, key
@@ -123,7 +125,7 @@ def test_hex_cell_resume_is_identical(tmp_path):
     """The hexagonal cell is a triclinic box, whose positions read_restart round-trips through box
     units; the checkpoint puts them back, and the resumed run is still bit for bit."""
     whole = tmp_path / "whole"
-    p = run_cli("expand", *RUN, "--cell", "hex", "--out", whole)
+    p = run_here("expand", *RUN, "--cell", "hex", "--out", whole)
     assert p.returncode == 0, p.stderr
     out = tmp_path / "run"
     proc = start(out, "--cell", "hex")
@@ -132,6 +134,6 @@ def test_hex_cell_resume_is_identical(tmp_path):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert json.loads((out / "checkpoint.json").read_text())["positions_file"]
-    p = run_cli("expand", "--resume", out, "--quiet")
+    p = run_here("expand", "--resume", out, "--quiet")
     assert p.returncode == 0, p.stderr
     assert_identical_runs(out, whole)

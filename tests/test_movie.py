@@ -15,11 +15,16 @@ from pyspam.movie import frame_fields, make_movie
 from pyspam.results import read_results
 
 
+#: the run's frames: fewer than the default 41, since drawing them is most of what these tests cost
+FRAMES = 11
+
+
 @pytest.fixture(scope="module")
 def run16(tmp_path_factory):
-    """The default quick run of the README: ``pyspam expand --side 16 --quiet --out DIR``."""
+    """A quick run: ``pyspam expand --side 16 --frames 11 --quiet --out DIR``."""
     out = tmp_path_factory.mktemp("movie") / "run16"
-    code = run_main_plain(["expand", "--side", "16", "--quiet", "--out", str(out)])
+    code = run_main_plain(["expand", "--side", "16", "--frames", FRAMES, "--quiet", "--out",
+                           str(out)])
     assert code == 0
     return out
 
@@ -43,7 +48,7 @@ def test_gif_has_one_frame_per_dumped_frame(run16, tmp_path, capsys):
     assert code == 0, err
     assert err == ""  # --quiet: no progress bar
     frames = dumped_frames(run16 / "trajectory.lammpstrj")
-    assert frames == 41 == len(read_results(run16 / "results.h5")[1]["S_lag"])
+    assert frames == FRAMES == len(read_results(run16 / "results.h5")[1]["S_lag"])
     assert f"wrote {gif} ({frames} frames, all" in out
     with Image.open(gif) as im:
         assert im.n_frames == frames
@@ -63,7 +68,7 @@ def test_mp4_when_asked_with_a_progress_bar(run16, tmp_path, capsys):
     code, out, err = run_main(["movie", run16 / "trajectory.lammpstrj", "--fps", 10, "--dpi", 40,
                                "--out", mp4], capsys)
     assert code == 0, err
-    assert "movie particles (mp4)" in err and "41/41" in err  # the progress bar, to its end
+    assert "movie particles (mp4)" in err and f"{FRAMES}/{FRAMES}" in err  # the progress bar, to its end
     n, secs = imageio_ffmpeg.count_frames_and_secs(str(mp4))
     assert n == dumped_frames(run16 / "trajectory.lammpstrj")
     assert secs == pytest.approx(n / 10, abs=0.15)
@@ -75,7 +80,7 @@ def test_grid_fields_hold_the_mass(run16):
     from pyspam.analysis import open_dump
 
     u = open_dump(run16 / "trajectory.lammpstrj", dt=0.05)
-    u.trajectory[10]
+    u.trajectory[FRAMES // 2]
     box = u.dimensions[:2].astype(float)
     f = frame_fields(u.atoms.positions, u.atoms.velocities, box, 0.0, Lucy(6.0), 1.0)
     dA = np.prod(f["extent"]) / f["density"].size
@@ -157,7 +162,7 @@ def test_a_dump_that_does_not_match_its_results_is_refused(run16, tmp_path, caps
 
 def test_the_api_returns_what_it_wrote(run16, tmp_path):
     movie = make_movie(run16, tmp_path / "rho.gif", field="comoving-energy", fps=25, dpi=30)
-    assert movie.frames == 41 and movie.field == "comoving-energy"
+    assert movie.frames == FRAMES and movie.field == "comoving-energy"
     assert movie.path == tmp_path / "rho.gif" and movie.path.stat().st_size > 1000
 
 

@@ -18,7 +18,7 @@ import sys
 import numpy as np
 import pytest
 
-from helpers import run_cli, wait_for_frames
+from helpers import run_cli, run_here, wait_for_frames
 from pyspam.results import read_results
 from pyspam.runs import expand
 from pyspam.scenes import FreeExpansion
@@ -103,7 +103,7 @@ def test_interrupt_and_resume_under_mpi(tmp_path):
     uninterrupted one (balance none: the same decomposition after the restart)."""
     args = ("expand", "--side", 32, "--np", 2, "--balance", "none", "--quiet", "--oversubscribe")
     whole = tmp_path / "whole"
-    assert run_cli(*args, "--out", whole).returncode == 0
+    assert run_here(*args, "--out", whole).returncode == 0
     cut = tmp_path / "cut"
     proc = subprocess.Popen([sys.executable, "-m", "pyspam.cli", *map(str, args), "--out",
                              str(cut)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

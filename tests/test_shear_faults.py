@@ -9,36 +9,25 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
 
-from helpers import assert_identical_runs, run_cli, run_main
+from helpers import assert_identical_runs, run_cli, run_here, run_main, wait_for
 from pyspam.results import read_results
 from pyspam.shear import Shear
 from pyspam.shear_engine import _lammps_run, chunk_ends, fluid_start
 from pyspam.pair_spec import TableSpec
 
-#: N = 64, a melt of 4000 steps, then 30000 steps in 30 checkpointed chunks, a box flip every
-#: 2000 steps
-RUN = ["--rate", 0.1, "--time", 150, "--side", 8, "--checkpoint-every", 5, "--t-melt", 20,
+#: N = 64, a melt of 4000 steps, then 16000 steps in 16 checkpointed chunks, a box flip every
+#: 2000 steps (the interrupted shear is stopped after step 9000, with 7000 steps, about 3 s, to go)
+RUN = ["--rate", 0.1, "--time", 80, "--side", 8, "--checkpoint-every", 5, "--t-melt", 20,
        "--quiet"]
 
 
 def start(*args):
     return subprocess.Popen([sys.executable, "-m", "pyspam.cli", "shear", *map(str, args)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-
-def wait_for(condition, proc, timeout=120):
-    t0 = time.time()
-    while time.time() - t0 < timeout:
-        assert proc.poll() is None, proc.communicate()
-        if condition():
-            return
-        time.sleep(0.02)
-    raise AssertionError("the run did not get far enough")
 
 
 def checkpointed(path, step):
@@ -53,7 +42,7 @@ def checkpointed(path, step):
 @pytest.fixture(scope="module")
 def whole(tmp_path_factory):
     out = tmp_path_factory.mktemp("shear-whole") / "run"
-    p = run_cli("shear", *RUN, "--dump", "--out", out)
+    p = run_here("shear", *RUN, "--dump", "--out", out)
     assert p.returncode == 0, p.stderr
     return out
 
@@ -110,7 +99,7 @@ def test_interrupted_melt_resumes_from_the_start(tmp_path, whole):
     attrs, series = read_results(out / "results.h5")
     assert attrs["complete"] == 0 and attrs["samples_done"] == len(series["Pxy"]) == 0
     assert not (out / "start.npz").exists() and not (out / "checkpoint.json").exists()
-    p = run_cli("shear", "--resume", out, "--quiet")
+    p = run_here("shear", "--resume", out, "--quiet")
     assert p.returncode == 0, p.stderr
     assert_same_run(out, whole)
 
@@ -156,17 +145,17 @@ def test_checkpoints_keep_away_from_box_flips(steps, chunks, flip_every):
 def test_interrupted_table_resumes(tmp_path):
     """--table: SIGINT during the second rate; --resume reads the first back, resumes the second
     and gives the table of an uninterrupted run."""
-    args = ["--table", "--rates", 0.1, 0.2, "--time", 50, "--side", 8, "--checkpoint-every", 5,
+    args = ["--table", "--rates", 0.1, 0.2, "--time", 30, "--side", 8, "--checkpoint-every", 5,
             "--t-melt", 10, "--quiet"]
-    p = run_cli("shear", *args, "--out", tmp_path / "whole")
+    p = run_here("shear", *args, "--out", tmp_path / "whole")
     assert p.returncode == 0, p.stderr
     out = tmp_path / "run"
     proc = start(*args, "--out", out)
-    wait_for(checkpointed(out / "eps-0.2" / "checkpoint.json", 5000), proc)
+    wait_for(checkpointed(out / "eps-0.2" / "checkpoint.json", 3000), proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and f"pyspam shear --resume {out}" in err, err
-    p = run_cli("shear", "--resume", out, "--quiet")
+    p = run_here("shear", "--resume", out, "--quiet")
     assert p.returncode == 0, p.stderr
 
     def rows(d):
