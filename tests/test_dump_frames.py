@@ -106,8 +106,8 @@ def test_binary_frame_read_exactly_and_damage_refused(tmp_path):
 
 def test_killed_run_resumes_bit_for_bit(tmp_path):
     """SIGKILL of the pipeline (a lost job): the analysis process ends with it, binary frames
-    and a begun text dump, maybe cut mid-frame, are left; resume formats the frames up to the checkpoint,
-    drops the later ones, and gives the uninterrupted run's results and dump bytes."""
+    and a begun text dump, maybe cut mid-frame, are left; resume formats the frames up to the
+    checkpoint, drops the later ones, and gives the uninterrupted run's results and dump bytes."""
     # N = 1600, MD 5.9 s here: the analysis process, its imports paid, starts formatting the
     # frames as text at frame 26-28 of 41 (measured), so the kill finds frames of both kinds
     args = ["--side", 40, "--t-end", 2.0, "--frames", 41, "--quiet"]

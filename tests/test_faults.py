@@ -9,7 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from helpers import INTERRUPTIBLE, assert_identical_runs, run_cli, run_here, run_main, wait_for_frames
+from helpers import (INTERRUPTIBLE, assert_identical_runs, run_cli, run_here, run_main,
+                     wait_for_frames)
 from pyspam.results import read_results
 
 RUN = INTERRUPTIBLE

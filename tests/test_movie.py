@@ -68,7 +68,8 @@ def test_mp4_when_asked_with_a_progress_bar(run16, tmp_path, capsys):
     code, out, err = run_main(["movie", run16 / "trajectory.lammpstrj", "--fps", 10, "--dpi", 40,
                                "--out", mp4], capsys)
     assert code == 0, err
-    assert "movie particles (mp4)" in err and f"{FRAMES}/{FRAMES}" in err  # the progress bar, to its end
+    # the progress bar, to its end
+    assert "movie particles (mp4)" in err and f"{FRAMES}/{FRAMES}" in err
     n, secs = imageio_ffmpeg.count_frames_and_secs(str(mp4))
     assert n == dumped_frames(run16 / "trajectory.lammpstrj")
     assert secs == pytest.approx(n / 10, abs=0.15)
