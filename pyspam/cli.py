@@ -241,8 +241,8 @@ def build_parser() -> argparse.ArgumentParser:
     bsub = b.add_subparsers(dest="study", required=True, parser_class=_Parser)
     bs = bsub.add_parser("stability", help="stiff and extreme cases, each judged by its behaviour",
                          description="Run the named stiff and extreme cases and write a report "
-                         "table (stability.csv, stability.md; stability.json with every row's figures); "
-                         "exit status 1 if any behaves wrongly.")
+                         "table (stability.csv, stability.md; stability.json with every row's "
+                         "figures); exit status 1 if any behaves wrongly.")
     bs.add_argument("--quick", action="store_true", help="small versions (about 30 s)")
     bs.add_argument("--out", required=True, metavar="DIR", help="directory for the report")
     bs.add_argument("--quiet", action="store_true", help="no progress lines on stderr")

@@ -17,10 +17,11 @@ from pyspam import cli
 from pyspam.results import read_results
 
 
-#: ``pyspam expand`` arguments of a run long enough to be stopped by a signal sent once it has
-#: checkpointed an early frame: N = 784 to t = 2 tau in 41 frames, MD 2.1 s here, 50 ms a frame,
-#: so 1.8 s of MD is still to run after frame 5 against the 20 ms the tests poll at
-INTERRUPTIBLE = ["--side", 28, "--t-end", 2.0, "--frames", 41, "--quiet"]
+#: the side of a run long enough to be stopped by a signal sent once it has checkpointed an early
+#: frame, and its ``pyspam expand`` arguments: N = 784 to t = 2 tau in 41 frames, MD 2.1 s here,
+#: 50 ms a frame, so 1.8 s of MD is still to run after frame 5 against the 20 ms the tests poll at
+INTERRUPTIBLE_SIDE = 28
+INTERRUPTIBLE = ["--side", INTERRUPTIBLE_SIDE, "--t-end", 2.0, "--frames", 41, "--quiet"]
 
 
 def run_cli(*args, cwd=None):
@@ -40,20 +41,22 @@ def run_here(*args, cwd=None):
     out, err = io.StringIO(), io.StringIO()
     with (contextlib.chdir(cwd or "."), contextlib.redirect_stdout(out),
           contextlib.redirect_stderr(err)):
-        try:
-            code = cli.main(argv)
-        except SystemExit as exc:  # argparse's own exit (usage errors)
-            code = exc.code
+        code = main_status(argv)
     return subprocess.CompletedProcess(["pyspam", *argv], code, out.getvalue(), err.getvalue())
+
+
+def main_status(argv) -> int:
+    """The exit status of ``pyspam ARGV`` run through :func:`pyspam.cli.main` in this process."""
+    try:
+        return cli.main([str(a) for a in argv])
+    except SystemExit as exc:  # argparse's own exit (usage errors)
+        return exc.code
 
 
 def run_main(argv, capsys):
     """``pyspam ARGV`` in this process (argument errors need no fresh interpreter): returns
     ``(exit status, stdout, stderr)``."""
-    try:
-        code = cli.main([str(a) for a in argv])
-    except SystemExit as exc:  # argparse's own exit (usage errors)
-        code = exc.code
+    code = main_status(argv)
     out, err = capsys.readouterr()
     return code, out, err
 

@@ -9,15 +9,15 @@ import sys
 import numpy as np
 import pytest
 
-from helpers import (INTERRUPTIBLE, assert_identical_runs, run_cli, run_here, run_main,
-                     wait_for_frames)
+from helpers import (INTERRUPTIBLE, INTERRUPTIBLE_SIDE, assert_identical_runs, run_cli, run_here,
+                     run_main, wait_for_frames)
 from pyspam.results import read_results
 
 RUN = INTERRUPTIBLE
 #: each engine's run: long enough to be interrupted after its third frame. The numpy engine is
 #: 3-4 times slower a step than LAMMPS at N = 1600 (MD 20.4 s against 6.0 s, measured), so it
 #: runs N = 576 (MD 5.7 s, measured) against LAMMPS's N = 784 (MD 2.1 s)
-SIDE = {"lammps": INTERRUPTIBLE[1], "numpy": 24}
+SIDE = {"lammps": INTERRUPTIBLE_SIDE, "numpy": 24}
 
 
 def engine_run(engine: str) -> list:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from helpers import run_main
+from helpers import main_status, run_main
 from pyspam.kernels import Lucy
 from pyspam.movie import frame_fields, make_movie
 from pyspam.results import read_results
@@ -23,16 +23,9 @@ FRAMES = 11
 def run16(tmp_path_factory):
     """A quick run: ``pyspam expand --side 16 --frames 11 --quiet --out DIR``."""
     out = tmp_path_factory.mktemp("movie") / "run16"
-    code = run_main_plain(["expand", "--side", "16", "--frames", FRAMES, "--quiet", "--out",
-                           str(out)])
+    code = main_status(["expand", "--side", "16", "--frames", FRAMES, "--quiet", "--out", out])
     assert code == 0
     return out
-
-
-def run_main_plain(argv) -> int:
-    from pyspam import cli
-
-    return cli.main([str(a) for a in argv])
 
 
 def dumped_frames(dump) -> int:
@@ -169,8 +162,8 @@ def test_the_api_returns_what_it_wrote(run16, tmp_path):
 
 def test_a_3d_run_is_refused_by_name(tmp_path, capsys):
     run = tmp_path / "cube"
-    assert run_main_plain(["expand", "--dim", "3", "--side", "6", "--h", "4", "--quiet",
-                           "--out", run]) == 0
+    assert main_status(["expand", "--dim", "3", "--side", "6", "--h", "4", "--quiet",
+                        "--out", run]) == 0
     capsys.readouterr()
     code, _, err = run_main(["movie", run, "--out", tmp_path / "m.gif", "--quiet"], capsys)
     assert code == 2 and err == "pyspam movie: run must be a 2D run (the movie draws the xy " \
