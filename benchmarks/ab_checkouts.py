@@ -83,6 +83,8 @@ def run(root: Path | None, args: list[str], out: Path, callback: bool = False) -
     if root is not None and not code.startswith(str(root)):
         raise SystemExit(f"ab_checkouts: {root} was not the code run ({code})")
     row = {"wall": wall, "cpu": cpu, "md": md, "load": load}
+    if args[0] != "shear":  # the time outside the MD (wall_md: LAMMPS's set-up and loop)
+        row["outside"] = wall - md
     if callback:
         row["callback"] = float(p.stderr.split("callback_us")[-1].split()[0])
     return row
@@ -132,14 +134,20 @@ def main(argv=None) -> int:
                 print("start x, v identical:",
                       all(np.array_equal(za[k], zb[k]) for k in ("x", "v")))
     print(f"pyspam {' '.join(a.command)}; {a.pairs} pairs")
-    keys = ["wall", "cpu", "md"] + (["callback"] if a.callback else [])
-    md = "us/step" if a.command[0] == "shear" else "MD (s)"
-    print(f"| code | wall (s) | CPU (s) | {md} |" + (" callback us/call |" if a.callback else ""))
+    shear = a.command[0] == "shear"
+    keys = ["wall", "cpu", "md"] + (["callback"] if a.callback else []) + \
+        ([] if shear else ["outside"])
+    md = "us/step" if shear else "MD (s)"
+    print(f"| code | wall (s) | CPU (s) | {md} |" + (" callback us/call |" if a.callback else "")
+          + ("" if shear else " wall - MD (s) |"))
     print("|---" * (len(keys) + 1) + "|")
     for who in ("this", "base"):
         print(f"| {who} | " + " | ".join(summary([r[k] for r in rows[who]]) for k in keys) + " |")
     ratios = [summary([t[k] / b[k] for t, b in zip(rows["this"], rows["base"])]) for k in keys]
     print("| this / base | " + " | ".join(ratios) + " |")
+    if not shear:  # the time outside the MD, pair by pair: what a change of the set-up moves
+        print("| this - base, wall - MD (s) | " + summary(
+            [t["outside"] - b["outside"] for t, b in zip(rows["this"], rows["base"])]) + " |")
     return 0
 
 

@@ -298,6 +298,7 @@ def _serve(params: dict, inp, reply, figures: dict) -> bool:
     # the imports, paid while LAMMPS runs (once: a later run finds them loaded)
     from . import analysis  # noqa: F401  (MDAnalysis, the compiled sums)
     from .results import write_results
+    from .runs import package_versions
 
     follower = _Follower(params)
     table_error = None
@@ -321,7 +322,8 @@ def _serve(params: dict, inp, reply, figures: dict) -> bool:
                 if follower.error is not None:
                     reply(("error", follower.error, len(follower.rows)))
                 else:
-                    reply(("series", {"series": follower.series(), "table_error": table_error}))
+                    reply(("series", {"series": follower.series(), "table_error": table_error,
+                                      "versions": package_versions()}))
             elif kind == "write":
                 try:
                     path = write_results(arg["path"], arg["attrs"], arg["series"], force=True,

@@ -166,7 +166,14 @@ class ConcurrentAnalysis:
         self._send(("finish", int(frames)))
         reply = self._reply()
         self._table_error = reply["table_error"]
+        self._versions = reply["versions"]
         return reply["series"]
+
+    def versions(self) -> dict:
+        """After :meth:`series`: the versions of the packages the worker analysed the frames
+        with and writes the results with (:func:`pyspam.runs.package_versions`, of its own
+        imported modules)."""
+        return self._versions
 
     def table_error(self) -> dict | None:
         """After :meth:`series`: the table's error measured by the worker (the

@@ -11,6 +11,7 @@ import json
 import os
 import platform
 import shlex
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,17 +40,41 @@ RUN_OUTPUTS = (RESULTS_FILE, DUMP_FILE, DUMP_FILE + ".part", LOG_FILE, INPUT_FIL
 
 
 def versions() -> dict:
-    """The versions of pyspam, the LAMMPS library and the Python packages a run uses (the
-    packages' from their metadata, equal to their ``__version__``: importing MDAnalysis, scipy
-    and h5py just for these cost 0.5 s before every run, issue 17)."""
-    from importlib.metadata import version
+    """The versions of pyspam, the LAMMPS library and the Python packages a run uses
+    (:func:`core_versions` and :func:`package_versions`)."""
+    return {**core_versions(), **package_versions()}
 
+
+def core_versions() -> dict:
+    """The versions of pyspam, the LAMMPS library (loaded here, once per process), numpy and
+    Python: what this process runs with."""
     from .lammps_engine import lammps_version
 
     return {"version_pyspam": __version__, "version_lammps": lammps_version(),
-            "version_mdanalysis": version("MDAnalysis"), "version_numpy": np.__version__,
-            "version_scipy": version("scipy"), "version_h5py": version("h5py"),
-            "version_python": platform.python_version()}
+            "version_numpy": np.__version__, "version_python": platform.python_version()}
+
+
+#: the analysis's packages, by the attribute that records each one's version
+PACKAGES = {"version_mdanalysis": "MDAnalysis", "version_scipy": "scipy", "version_h5py": "h5py"}
+
+
+def package_versions() -> dict:
+    """The versions of MDAnalysis, scipy and h5py: each module's ``__version__`` where this
+    process has imported it (the process that analysed the frames and writes the results file
+    has), else from the installed package's metadata. A run's own process imports none of
+    them, and leaves them to its analysis process (:mod:`pyspam.analysis_worker`): its six
+    lookups of the metadata, before LAMMPS could start, took 0.06 s here (issue 17; importing
+    the packages just for these had cost 0.5 s)."""
+    out = {}
+    for key, name in PACKAGES.items():
+        module = sys.modules.get(name)
+        if module is None:
+            from importlib.metadata import version
+
+            out[key] = version(name)
+        else:
+            out[key] = str(module.__version__)
+    return out
 
 
 @contextlib.contextmanager
@@ -249,7 +274,7 @@ def _partial_results(run_dir: Path, scene: FreeExpansion, base_attrs: dict, reas
     res = analyze_universe(open_dump(dump, dt=scene.dt), scene.kernel, scene.m, scene.eos,
                            scene.grid, scene.tau)
     series = {k: res[k] for k in SERIES}
-    attrs = {**base_attrs, "complete": False, "incomplete_reason": reason,
+    attrs = {**base_attrs, **package_versions(), "complete": False, "incomplete_reason": reason,
              "last_step": -1 if step is None else int(step),
              "frames_analysed": len(series["step"]),
              "energy_error_max": float(np.max(np.abs(series["energy_error"])))}
@@ -344,7 +369,7 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
     if not here:
         analysis.request_state(scene)
     if analysis is not None:
-        versions()  # loads the LAMMPS library (once per process) and asks its version
+        core_versions()  # loads the LAMMPS library (once per process) and asks its version
     if here:  # a refused scene raises before anything is written
         state = scene.initial_state()
     existed = Path(out).is_dir() if out is not None else Path("runs").is_dir()
@@ -380,7 +405,7 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
                                                "command_line": command_line})
         (run_dir / RESULTS_FILE).unlink(missing_ok=True)  # --force: no stale results remain
     base_attrs = {**scene.parameters(), **options, "np": nprocs, "threads": threads,
-                  "balance": balance, "command_line": command_line, **versions()}
+                  "balance": balance, "command_line": command_line, **core_versions()}
     # LAMMPS dumps binary frames, which the analysis process formats as the text dump beside
     # the MD (pyspam.dump_frames: 0.25 s of the default run's MD)
     binary = engine == "lammps" and analysis is not None
@@ -489,7 +514,8 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
     t2 = time.perf_counter()
     series["E_total_md"] = md.E_total
     attrs = {
-        **base_attrs, **md.info, "neighbour_skin": NEIGHBOUR_SKIN,
+        **base_attrs, **(package_versions() if analysis is None else analysis.versions()),
+        **md.info, "neighbour_skin": NEIGHBOUR_SKIN,
         "E_total_initial_exact": scene.n * scene.energy,
         "energy_error_max": float(np.max(np.abs(series["energy_error"]))),
         "md_energy_error_max": float(np.max(np.abs(md.energy_error))),
