@@ -71,7 +71,7 @@ RUN = re.compile(r"^run\s+(\d+)")
 #: ``pyspam`` with the analysis after the MD (``--also after``)
 AFTER = ("import functools, sys\nimport pyspam.cli, pyspam.runs\n"
          "pyspam.runs.expand = functools.partial(pyspam.runs.expand, concurrent_analysis=False)\n"
-         "sys.exit(pyspam.cli.main(sys.argv[1:]))\n")
+         "pyspam.cli.console()  # as the pyspam command runs main\n")
 
 BARE = r"""
 import ctypes, importlib.metadata, sys

@@ -13,6 +13,7 @@ LAMMPS's own message and says what the run directory kept.
 from __future__ import annotations
 
 import argparse
+import os
 import shlex
 import sys
 
@@ -434,5 +435,22 @@ def main(argv=None) -> int:
         return 1
 
 
+def console() -> None:
+    """The ``pyspam`` command: :func:`main`, its output flushed, then the process's end without
+    the interpreter's teardown. Nothing is left to it: LAMMPS's instances are closed, every file
+    a command writes is closed (and renamed into place) before :func:`main` returns, and a kept
+    analysis process ends with this one (:mod:`pyspam.analysis_worker`: the kernel's
+    PR_SET_PDEATHSIG, else the end of its input). The teardown (numpy's modules, the kept
+    worker's exit waited for) was 0.06-0.1 s of every command here, after its work was done
+    (issue 17). A library caller's :func:`main` returns as before."""
+    code = main()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):  # a closed pipe: Python's own exit reports it, as before
+        sys.exit(code)
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()
