@@ -75,7 +75,7 @@ def main(argv=None) -> int:
     import pyspam.scenes as scenes
     from pyspam.analysis_worker import ConcurrentAnalysis
 
-    for name in ("versions", "run_lammps"):
+    for name in ("core_versions", "run_lammps"):
         wrap_function(runs, name)
     for cls, name in ((scenes.FreeExpansion, "initial_state"), (loop.ChunkLoop, "run"),
                       (ConcurrentAnalysis, "state"), (ConcurrentAnalysis, "series"),
