@@ -121,14 +121,24 @@ def _gas_arguments(p) -> None:
                    help="the exponent of --eos polytrope (> 1)")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The command line's parser: every command's, or, given one of :data:`COMMANDS`, that
+    command's alone. ``pyspam expand ...`` parses with expand's parser only, as pip loads only
+    the command it runs: the other commands' parsers import their modules (the shear's and the
+    studies' defaults: 0.04 s here before a run could start, issue 17)."""
     p = _Parser(prog="pyspam", description="pyspam: the smooth-particle / molecular-dynamics "
                 "confined free expansion of Hoover and Posch, run by LAMMPS, analysed by "
                 "MDAnalysis.")
     p.add_argument("--version", action=_Version)
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser,
                            metavar="command", title="commands")
+    for name, add in COMMANDS.items():
+        if command is None or name == command:
+            add(sub)
+    return p
 
+
+def _add_expand(sub) -> None:
     e = sub.add_parser("expand", help="run the confined free expansion (LAMMPS) and analyse it",
                        description="Confined free expansion of Hoover and Posch (Secs. III-IV): "
                        "an L x L lattice in a periodic 2L x 2L box, run by LAMMPS, analysed by "
@@ -201,6 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--quiet", action="store_true", help="no progress bars")
     e.set_defaults(run=_expand)
 
+
+def _add_analyze(sub) -> None:
     a = sub.add_parser("analyze", help="analyse a LAMMPS text dump (id, x, y, z, vx, vy, vz)",
                        description="SPAM densities, energies and entropies of every frame of a "
                        "LAMMPS text dump, written to an HDF5 file.")
@@ -222,6 +234,9 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--force", action="store_true", help="overwrite an existing results file")
     a.add_argument("--quiet", action="store_true", help="no progress bar")
     a.set_defaults(run=_analyze)
+
+
+def _add_validate(sub) -> None:
     val = sub.add_parser("validate", help="cross-validate LAMMPS against the numpy SPAM engine",
                          description="One initial state through both engines: forces, "
                          "trajectories, a full expansion, convergence orders (2D paper's gas) and "
@@ -237,6 +252,9 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("--force", action="store_true", help="overwrite a previous validation")
     val.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     val.set_defaults(run=_validate)
+
+
+def _add_bench(sub) -> None:
     b = sub.add_parser("bench", help="studies of accuracy and stability",
                        description="Work-precision and stability studies.")
     bsub = b.add_subparsers(dest="study", required=True, parser_class=_Parser)
@@ -250,19 +268,34 @@ def build_parser() -> argparse.ArgumentParser:
     bs.set_defaults(run=_stability)
     from .accuracy_report import add_accuracy_parser
     from .exact_study import add_exact_parser
-    from .shear_cli import add_shear_parser
 
     # each command's parser names the function that runs it (argparse's set_defaults idiom)
     add_accuracy_parser(bsub).set_defaults(run=_accuracy)
     add_exact_parser(bsub).set_defaults(run=_exact)
+
+
+def _add_shear(sub) -> None:
+    from .shear_cli import add_shear_parser
+
     add_shear_parser(sub).set_defaults(run=_shear)
+
+
+def _add_lyapunov(sub) -> None:
     from .lyapunov_cli import add_lyapunov_parser
 
     add_lyapunov_parser(sub).set_defaults(run=_lyapunov)
+
+
+def _add_movie(sub) -> None:
     from .movie import add_movie_parser
 
     add_movie_parser(sub).set_defaults(run=_movie)
-    return p
+
+
+#: the commands, in the order ``pyspam`` lists them, each with the function adding its parser
+COMMANDS = {"expand": _add_expand, "analyze": _add_analyze, "validate": _add_validate,
+            "bench": _add_bench, "shear": _add_shear, "lyapunov": _add_lyapunov,
+            "movie": _add_movie}
 
 
 def _option_names(parser: argparse.ArgumentParser) -> set[str]:
@@ -406,7 +439,7 @@ def main(argv=None) -> int:
         from .analysis_worker import start_early
 
         start_early()  # its start-up overlaps the parser's imports (issue 17)
-    parser = build_parser()
+    parser = build_parser(argv[0] if argv[:1] and argv[0] in COMMANDS else None)
     if not argv:  # ``pyspam`` alone: what it can do
         print(parser.format_help(), end="")
         return 0

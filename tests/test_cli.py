@@ -54,6 +54,31 @@ def test_every_command_runs_its_own_function(command, runner):
     assert args.run is getattr(cli, runner)
 
 
+def test_a_command_alone_parses_as_in_the_whole_parser():
+    """``pyspam CMD ...`` builds CMD's parser only (cli.build_parser(CMD)): the same help, the
+    same parse of each example, the same runner as the parser of every command gives."""
+    whole = cli.build_parser()
+    assert list(cli.COMMANDS) == ["expand", "analyze", "validate", "bench", "shear", "lyapunov",
+                                  "movie"]  # pyspam's listing, in this order
+    for command in [*COMMANDS, "lyapunov"]:
+        argv = command.split()
+        alone = cli.build_parser(argv[0])
+        assert _help(alone, argv) == _help(whole, argv)
+        for line in cli.EXAMPLES[f"pyspam {command}"]:
+            example = shlex.split(line, comments=True)[1:]
+            assert vars(alone.parse_args(example)) == vars(whole.parse_args(example)), line
+
+
+def _help(parser, argv) -> str:
+    """The help of the subcommand ``argv`` of ``parser``."""
+    import argparse
+
+    for word in argv:
+        (action,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        parser = action.choices[word]
+    return parser.format_help()
+
+
 def test_help_examples_exist_for_every_parser():
     """No command without examples: every prog the parser builds is a key of EXAMPLES."""
     import argparse
