@@ -68,7 +68,7 @@ def main(argv=None) -> int:
     mark("import pyspam.cli")
     start_early()  # as cli.main does for expand, before it builds the parser
     mark("start_early")
-    cli.build_parser()
+    cli.build_parser("expand")  # as cli.main does for pyspam expand
     mark("build_parser")
     import pyspam.lammps_loop as loop
     import pyspam.runs as runs
