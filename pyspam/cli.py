@@ -473,9 +473,9 @@ def console() -> None:
     the interpreter's teardown. Nothing is left to it: LAMMPS's instances are closed, every file
     a command writes is closed (and renamed into place) before :func:`main` returns, and a kept
     analysis process ends with this one (:mod:`pyspam.analysis_worker`: the kernel's
-    PR_SET_PDEATHSIG, else the end of its input). The teardown (numpy's modules, the kept
-    worker's exit waited for) was 0.06-0.1 s of every command here, after its work was done
-    (issue 17). A library caller's :func:`main` returns as before."""
+    PR_SET_PDEATHSIG, else the end of its input). The teardown (the kept worker's exit waited
+    for, 0.03 s, then numpy's and pyspam's modules) took 0.16 s of every run here, after its
+    work was done (issue 17). A library caller's :func:`main` returns as before."""
     code = main()
     try:
         sys.stdout.flush()
