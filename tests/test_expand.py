@@ -43,6 +43,11 @@ def test_results_file_layout(small_expansion):
                 "command_line", "units", "engine"):
         assert key in attrs, key
     assert attrs["N"] == 1024 and attrs["tau"] == 64.0 and attrs["engine"] == "lammps"
+    from importlib.metadata import version  # the analysis process's modules: the installed ones
+
+    for key, package in (("version_mdanalysis", "MDAnalysis"), ("version_scipy", "scipy"),
+                         ("version_h5py", "h5py")):
+        assert attrs[key] == report.attrs[key] == version(package), key
     with h5py.File(report.results_file) as f:
         assert f["series/S_lag"].attrs["units"] == "k per particle"
     for name in ("in.lammps", "log.lammps", "trajectory.lammpstrj", "results.h5", "entropy.png"):
