@@ -331,8 +331,8 @@ def write_data_file(path, x, v, box_lo, box_hi, tilt: float = 0.0) -> None:
         # the bytes np.savetxt wrote with fmt "%d %d %.17g %.17g %.17g" and "%d %.17g %.17g
         # %.17g", in 40% of its time (one format per row of Python floats, one write: 0.025 s
         # against 0.06 s at N = 4096 here, before LAMMPS can start; issue 17)
-        x3 = np.column_stack([x, *([] if dim == 3 else [np.zeros(n)])]).tolist()
-        v3 = np.column_stack([v, *([] if dim == 3 else [np.zeros(n)])]).tolist()
+        z = [] if dim == 3 else [np.zeros(n)]
+        x3, v3 = (np.column_stack([a, *z]).tolist() for a in (x, v))
         fh.write("\nAtoms # atomic\n\n")
         fh.write("".join(["%d 1 %.17g %.17g %.17g\n" % (i, *r) for i, r in enumerate(x3, 1)]))
         fh.write("\nVelocities\n\n")
