@@ -15,10 +15,11 @@ then not counted, so compare CPU only between checkouts on the same side of it),
 time (a shear's microseconds per step, ``us_per_step`` of ``results.h5``: its MD loop, callback
 included; another run's ``wall_md``) and, but for the shear, of the wall time outside the MD
 (wall less ``wall_md``: what a change of the set-up or the exit moves), and the per-round
-ratios (this / base) and differences of the last. With ``--callback`` each process also times the ergostat's own call
-(``GaussianErgostat.__call__``, wrapped with ``time.perf_counter``: the module's wrapping around
-it is then outside the figure). With ``--check`` it also compares the two runs of the first pair with
-``benchmarks/compare_runs.py`` (series, physics attributes and the start, bit for bit).
+ratios (this / base) and differences of the last. With ``--callback`` each process also times
+the ergostat's own call (``GaussianErgostat.__call__``, wrapped with ``time.perf_counter``: the
+module's wrapping around it is then outside the figure). With ``--check`` it also compares the
+two runs of the first pair with ``benchmarks/compare_runs.py`` (series, physics attributes and
+the start, bit for bit).
 
 Usage::
 

@@ -69,7 +69,7 @@ DROP = re.compile(r"^(dump|dump_modify|undump|write_restart|restart|pair_write|t
                   r"thermo_modify|fix\s+guard|variable\s+(e_drift|unstable))\b")
 RUN = re.compile(r"^run\s+(\d+)")
 #: ``pyspam`` with the analysis after the MD (``--also after``)
-AFTER = ("import functools, sys\nimport pyspam.cli, pyspam.runs\n"
+AFTER = ("import functools\nimport pyspam.cli, pyspam.runs\n"
          "pyspam.runs.expand = functools.partial(pyspam.runs.expand, concurrent_analysis=False)\n"
          "pyspam.cli.console()  # as the pyspam command runs main\n")
 
