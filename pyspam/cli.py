@@ -197,6 +197,9 @@ def _add_expand(sub) -> None:
     e.add_argument("--resume", default=None, metavar="DIR",
                    help="continue an interrupted run from its last checkpoint (its parameters "
                    "come from DIR/run.json; give no other run options)")
+    e.add_argument("--checkpoint-every", type=integer, default=None, metavar="FRAMES",
+                   help="frames between checkpoints, which --resume continues from (default: "
+                   "about every 1000 steps with LAMMPS, every frame with numpy)")
     e.add_argument("--np", type=integer, default=1, metavar="K", dest="nprocs",
                    help="run the MD over K MPI ranks (mpiexec, LAMMPS's domain decomposition; "
                    "default 1, in-process)")
@@ -341,6 +344,7 @@ def _expand(args, command_line: str, argv) -> int:
                     threads=args.threads, balance=args.balance,
                     oversubscribe=args.oversubscribe, eam_points=args.eam_points,
                     max_table_error=args.max_table_error,
+                    checkpoint_every=args.checkpoint_every,
                     force=args.force, verbose=not args.quiet, command_line=command_line)
     print(f"run directory: {report.run_dir}  ({report.attrs['method']}, N = {scene.n}, "
           f"h = {scene.h:g}, dt = {scene.dt:g}, {scene.steps} steps, tau = {scene.tau:g})")

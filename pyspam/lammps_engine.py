@@ -47,19 +47,37 @@ from .pair_spec import EamSpec, LeptonSpec, TableSpec
 
 #: the runs here, and the session layer's names that callers have always imported from here
 __all__ = ["LammpsRecord", "run_free_expansion", "lammps_forces", "sample_trajectory",
-           "CHECKPOINT_FILE", "CHECKPOINT_RESTARTS", "SORT_EVERY", "sort_interval", "BALANCE",
+           "CHECKPOINT_FILE", "CHECKPOINT_RESTARTS", "CHECKPOINT_STEPS", "checkpoint_interval",
+           "SORT_EVERY", "sort_interval", "BALANCE",
            "BALANCE_EVERY", "BALANCE_THRESHOLD", "DATA_FILE", "DUMP_FILE", "DUMP_PART", "INPUT_FILE", "LOG_FILE",
            "SHARED_INPUT", "LammpsSession", "balance_commands", "check_close_pairs",
            "fill_template", "finalize_dump", "lammps_version", "load_lammps", "mpi_world",
            "omp_commands", "reopen_dump", "setup_commands", "write_data_file"]
 
 CHECKPOINT_FILE = "checkpoint.json"
-#: frame k's restart file is ``CHECKPOINT_RESTARTS[k % 2]``
+#: checkpoint c's restart file (frame c * checkpoint_every's) is ``CHECKPOINT_RESTARTS[c % 2]``
 CHECKPOINT_RESTARTS = ("checkpoint-a.restart", "checkpoint-b.restart")
+#: a LAMMPS run's checkpoints come about this many steps apart by default
+#: (:func:`checkpoint_interval`)
+CHECKPOINT_STEPS = 1000
 #: LAMMPS sorts the atoms in memory about this often (steps): unsorted, a mixed gas cost up to
 #: 6x a step at N = 262144 (docs/scaling.md); 50 to 200 are alike (the settings sweep,
 #: benchmarks/RESULTS.md)
 SORT_EVERY = 100
+
+
+def checkpoint_interval(dump_every: int) -> int:
+    """Frames between a LAMMPS run's checkpoints by default: the whole number nearest
+    :data:`CHECKPOINT_STEPS` steps, at least one frame (128 steps a frame -> 8; 1024 -> 1).
+
+    A checkpoint is a restart file LAMMPS writes in its run, and a restart step rebuilds the
+    neighbour lists: at the default run's 128 steps a frame, LAMMPS's loop with the pipeline's
+    commands took 1.012x bare LAMMPS's with a checkpoint at every frame, 0.997x at every eighth
+    (``benchmarks/inrun_ab.py``, issue 17).
+    An interrupted run resumes from its last checkpoint and repeats the frames after it, at most
+    about this many steps (4 s of the default run here).
+    """
+    return max(1, round(CHECKPOINT_STEPS / int(dump_every)))
 
 
 def sort_interval(dump_every: int) -> int:
@@ -120,8 +138,9 @@ def _explain(exc: LammpsError, dt: float, h: float, rho_max: float, v_max: float
 
 
 class _FrameActions(ChunkActions):
-    """The free expansion's actions: one chunk per dumped frame, then its thermo, a checkpoint
-    (a restart file and ``checkpoint.json`` with the thermo so far) and progress; the energy
+    """The free expansion's actions: one chunk per dumped frame, then its thermo,
+    ``checkpoint.json`` (the thermo so far, the frames done and the last checkpoint: the restart
+    file LAMMPS wrote on every ``every``-th frame's step) and progress; the energy
     guard (``lammps_inputs/guard.in``) from the first frame on, its reference the energy there,
     checked on every frame's last step. There LAMMPS tallies the potential energy for the thermo
     output anyway; any ``fix halt`` on a variable makes it tally the energy on the fix's own steps
@@ -130,7 +149,8 @@ class _FrameActions(ChunkActions):
     itself first (lost atoms, a pair inside the table's first point), in one line with a hint."""
 
     def __init__(self, s, run_dir, rec, *, pair, e0, e_self, m, threshold, dump_every, frames,
-                 tilt, rank0, first, extra, progress, explain, unstable, stopped):
+                 tilt, rank0, first, extra, progress, explain, unstable, stopped, every=1,
+                 last=None):
         self.s, self.run_dir, self.rec, self.pair = s, run_dir, rec, pair
         self.e0, self.e_self, self.m, self.threshold = e0, e_self, m, threshold
         self.dump_every, self.frames, self.tilt = dump_every, frames, tilt
@@ -138,6 +158,8 @@ class _FrameActions(ChunkActions):
         self.explain, self.unstable, self.stopped = explain, unstable, stopped
         self.guarded = False
         self.continues = False  # whether LAMMPS's state is its last run's, untouched since
+        self.every = int(every)  # frames between checkpoints
+        self.last = last  # the last checkpoint (frame, step, restart and positions files)
 
     def before_run(self, loop, k, end):
         if self.e0 is not None and not self.guarded and math.isfinite(self.threshold):
@@ -148,9 +170,9 @@ class _FrameActions(ChunkActions):
             self.continues = False  # a new fix: LAMMPS must set up again
 
     def run_keywords(self, loop, k):
-        # LAMMPS wrote the last frame's restart file in its run, where it rebuilt the neighbour
-        # lists and sorted as a resumed run's set-up does (free_expansion.in): set-ups at the
-        # frames would only evaluate the forces again (about 1.4 steps each, issue 17)
+        # nothing touched LAMMPS's state since its last run (whose checkpoints' steps rebuilt
+        # the neighbour lists and sorted as a resumed run's set-up does, free_expansion.in):
+        # set-ups at the frames would only evaluate the forces again (1.4 steps each, issue 17)
         return " pre no" if self.continues else ""
 
     def failure(self, loop, step, end):
@@ -181,23 +203,26 @@ class _FrameActions(ChunkActions):
         # last bit after a restart, and resumed runs must be bit-identical
         vel = s.atoms_by_id("v")
         rec["ke"].append(0.5 * self.m * float(np.sum(vel * vel)))
-        restart = CHECKPOINT_RESTARTS[frame % 2]
-        if step == 0:  # run 0: LAMMPS writes restart files in runs only, on the frames' steps
-            s.command(f"write_restart {restart}")  # (which sets up again: pbc, exchange)
         # a triclinic cell's positions go through box units at every set-up and rebuild, which
         # is not idempotent in the last bit: a resumed run's set-up does it once more than the
         # uninterrupted run did, unless that run sets up at every frame as well
         self.continues = step > 0 and not self.tilt
-        positions = None
-        if self.tilt:  # the positions read_restart would round-trip (set_positions)
-            positions = restart.replace(".restart", ".x.npz")
-            x_now = s.atoms_by_id("x")
-            if self.rank0:
-                write_npz_atomic(self.run_dir / positions, x=x_now)
-        if self.rank0:
+        if frame % self.every == 0:  # a checkpoint: LAMMPS wrote its restart file on this step
+            restart = CHECKPOINT_RESTARTS[(frame // self.every) % 2]
+            if step == 0:  # run 0: LAMMPS writes restart files in runs only
+                s.command(f"write_restart {restart}")  # (which sets up again: pbc, exchange)
+            positions = None
+            if self.tilt:  # the positions read_restart would round-trip (set_positions)
+                positions = restart.replace(".restart", ".x.npz")
+                x_now = s.atoms_by_id("x")
+                if self.rank0:
+                    write_npz_atomic(self.run_dir / positions, x=x_now)
+            self.last = {"checkpoint_frame": frame, "checkpoint_step": step,
+                         "restart_file": restart, "positions_file": positions}
+        if self.rank0:  # every frame: progress (under MPI) and the analysis read "frame"
             write_json_atomic(self.run_dir / CHECKPOINT_FILE, {
-                "frame": frame, "checkpoint_step": step, "restart_file": restart, "e0": self.e0,
-                "positions_file": positions, "wall_md": loop.wall, **rec})
+                "frame": frame, **self.last, "checkpoint_every": self.every, "e0": self.e0,
+                "wall_md": loop.wall, **rec})
         if self.progress is not None:
             self.progress(frame + 1, self.frames)
 
@@ -208,16 +233,19 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
                        v_max: float | None = None, resume: bool = False,
                        stop=None, tilt: float = 0.0, threads: int = 1,
                        balance: str = "none", pair_prepared: bool = False,
-                       binary_frames: bool = False, check_table: bool = True) -> LammpsRecord:
+                       binary_frames: bool = False, check_table: bool = True,
+                       checkpoint_every: int = 1) -> LammpsRecord:
     """Run the Lucy MD with velocity Verlet and dump ``frames`` frames, ``dump_every`` steps apart.
 
     Each frame interval is one LAMMPS ``run``, the first with its set-up and the others going on
-    without one (``pre no``) as one long run would; LAMMPS writes each frame's restart file in
-    the run, with the neighbour lists rebuilt and the atoms sorted on that step, and
-    ``checkpoint.json`` (the thermo so far) follows, so an interrupted run resumes from its last
-    frame and, its set-up doing what the uninterrupted run did on that step, reproduces it bit
-    for bit (``lammps_inputs/free_expansion.in``). A triclinic cell (``tilt``) sets up at every
-    frame: its set-ups change positions in the last bit, so a resumed run's must have a twin.
+    without one (``pre no``) as one long run would; every ``checkpoint_every``-th frame is a
+    checkpoint: LAMMPS writes its restart file in the run, with the neighbour lists rebuilt and
+    the atoms sorted on that step, and ``checkpoint.json`` (written at every frame: the thermo
+    so far) names it, so an interrupted run resumes from its last checkpoint, repeats the frames
+    after it, and, its set-up doing what the uninterrupted run did on that step, reproduces that
+    run bit for bit (``lammps_inputs/free_expansion.in``). A triclinic cell (``tilt``) sets up
+    at every frame: its set-ups change positions in the last bit, so a resumed run's must have a
+    twin.
 
     Parameters
     ----------
@@ -270,6 +298,9 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
         analysis process to make into the text dump, which then keeps its ``.part`` name here
         (the caller finishes it); otherwise LAMMPS writes the text dump itself and this function
         gives it its final name.
+    checkpoint_every : int
+        Frames between checkpoints (:func:`checkpoint_interval` gives the pipeline's default); a
+        resumed run keeps its checkpoint's.
     check_table : bool
         Check a pair table (``pair_write``, :meth:`~pyspam.pair_spec.TableSpec.measured_error`)
         in this run's set-up; false: it is checked elsewhere (the concurrent analysis,
@@ -291,10 +322,18 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
     t0 = time.perf_counter()
     ckpt_file = run_dir / CHECKPOINT_FILE
     rank0 = mpi_world()[0] == 0  # under MPI, rank 0 alone touches the files
+    every = int(checkpoint_every)
+    if every < 1:
+        raise ValueError(f"checkpoint_every must be at least 1, not {checkpoint_every}")
+    last = None
     if resume:
         ckpt = json.loads(ckpt_file.read_text())
-        first = ckpt["frame"] + 1
-        rec = {k: list(ckpt[k]) for k in ("step", "pe", "ke", "press")}
+        # a checkpoint written before checkpoint_every existed: one at every frame
+        every = int(ckpt.get("checkpoint_every", 1))
+        last = {"checkpoint_frame": int(ckpt.get("checkpoint_frame", ckpt["frame"])),
+                **{k: ckpt.get(k) for k in ("checkpoint_step", "restart_file", "positions_file")}}
+        first = last["checkpoint_frame"] + 1  # the frames after the checkpoint are run again
+        rec = {k: list(ckpt[k][:first]) for k in ("step", "pe", "ke", "press")}
         wall_md = float(ckpt["wall_md"])  # the MD time of the sessions before (all of them)
         if rank0:
             # frames up to the checkpoint still binary (the analysis process was killed with
@@ -302,7 +341,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
             # checkpoint's, and the resumed dump starts after it (delay)
             complete_text_dump(run_dir, n, np.shape(x)[1], dump_every,
                                up_to=ckpt["checkpoint_step"])
-            reopen_dump(run_dir, n, ckpt["frame"] + 1)
+            reopen_dump(run_dir, n, first)
             pair.prepare(run_dir)
         lines = (["# --- resumed from the checkpoint at step %d ---" % ckpt["checkpoint_step"]]
                  + fill_template("resume", {"restart_file": ckpt["restart_file"]})
@@ -319,9 +358,11 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
         (run_dir / FRAMES_DIR).mkdir(exist_ok=True)
     at = 1 if resume else 0  # OpenMP first (after the resume note): suffix before the styles
     lines[at:at] = omp_commands(threads)
-    inrun = max(first, 1)  # the first frame whose restart file LAMMPS writes in this session
+    # the first checkpoint whose restart file LAMMPS writes in this session's runs
+    inrun = -(-max(first, 1) // every)
     lines += fill_template("free_expansion", {
         "skin": skin, "dt": dt, "dump_every": dump_every, "sort_every": sort_interval(dump_every),
+        "restart_every": every * int(dump_every),
         "restart_first": CHECKPOINT_RESTARTS[inrun % 2],
         "restart_second": CHECKPOINT_RESTARTS[(inrun + 1) % 2]})
     delay = ckpt["checkpoint_step"] + 1 if resume else 0
@@ -358,7 +399,8 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
                 unstable=lambda step, what: InstabilityError(instability_message(
                     step, step * dt, what, dt, h, rho_max, v_max), step),
                 stopped=lambda step, what: InstabilityError(
-                    f"the run stopped at step {step} (t = {step * dt:g}): {what}", step))
+                    f"the run stopped at step {step} (t = {step * dt:g}): {what}", step),
+                every=every, last=last)
             with ChunkLoop(s, done=ckpt["checkpoint_step"] if ckpt else 0, wall=wall_md,
                            stop=stop, collective=collective) as loop:
                 loop.run([(frame, frame * dump_every) for frame in range(first, frames)],

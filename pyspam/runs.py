@@ -21,7 +21,7 @@ import numpy as np
 from . import __version__
 from .errors import LammpsError, OutputExistsError, ParameterError
 from .lammps_engine import (CHECKPOINT_FILE, DUMP_FILE, DUMP_PART, INPUT_FILE, LOG_FILE,
-                            run_free_expansion)
+                            checkpoint_interval, run_free_expansion)
 from .results import write_json_atomic, write_npz_atomic, write_results
 from .scenes import FreeExpansion, check_int
 from .series import SERIES, entropies_defined
@@ -145,7 +145,7 @@ def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress, 
                resume: bool = False, stop=None, nprocs: int = 1, threads: int = 1,
                balance: str = "none", eam_points: int = EAM_POINTS,
                pair_prepared: bool = False, binary_frames: bool = False,
-               check_table: bool = True) -> EngineRecord:
+               check_table: bool = True, checkpoint_every: int = 1) -> EngineRecord:
     """The LAMMPS engine, in-process (``nprocs`` 1, ``threads`` OpenMP threads) or over
     ``nprocs`` MPI ranks (:func:`pyspam.mpi_worker.run_mpi`, the same call on every rank);
     ``pair_prepared``: the pair's files are in ``run_dir`` already; ``binary_frames``: the frames
@@ -163,7 +163,8 @@ def run_lammps(scene: FreeExpansion, run_dir: Path, state, pair: str, progress, 
     kwargs = dict(dt=scene.dt, dump_every=scene.dump_every, frames=scene.frames,
                   skin=NEIGHBOUR_SKIN, resume=resume, tilt=float(state.tilt), threads=threads,
                   balance=balance, pair_prepared=bool(pair_prepared),
-                  binary_frames=bool(binary_frames), check_table=bool(check_table))
+                  binary_frames=bool(binary_frames), check_table=bool(check_table),
+                  checkpoint_every=int(checkpoint_every))
     if nprocs > 1:
         from .mpi_worker import run_mpi
 
@@ -183,8 +184,9 @@ NUMPY_CHECKPOINT = "checkpoint.npz"
 
 
 def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progress, *,
-              resume: bool = False, stop=None) -> EngineRecord:
-    """The numpy engine with a checkpoint (``checkpoint.npz``, written atomically) at every frame."""
+              resume: bool = False, stop=None, checkpoint_every: int = 1) -> EngineRecord:
+    """The numpy engine with a checkpoint (``checkpoint.npz``, written atomically) at every
+    ``checkpoint_every``-th frame."""
     from . import numpy_engine
     from .lammps_engine import DUMP_PART, finalize_dump, reopen_dump
 
@@ -196,7 +198,8 @@ def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progr
         reopen_dump(run_dir, scene.n, len(start["frames"]))
 
     def checkpoint(st, records):
-        write_npz_atomic(ckpt_path, x=st.x, v=st.v, t=st.t, step=st.step, **records)
+        if (len(records["frames"]) - 1) % checkpoint_every == 0:
+            write_npz_atomic(ckpt_path, x=st.x, v=st.v, t=st.t, step=st.step, **records)
 
     cell = Box(state.box, state.tilt)
     t0 = time.perf_counter()
@@ -286,7 +289,8 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
            command_line: str = "", resume: bool = False, nprocs: int = 1, threads: int = 1,
            balance: str | None = None, oversubscribe: bool = False,
            eam_points: int = EAM_POINTS, max_table_error: float = MAX_TABLE_ERROR,
-           concurrent_analysis: bool | None = None) -> ExpandReport:
+           concurrent_analysis: bool | None = None,
+           checkpoint_every: int | None = None) -> ExpandReport:
     """Run the free expansion, analyse its dump, write ``results.h5`` and ``entropy.png``.
 
     ``engine`` is ``"lammps"`` (the Lucy pair potential, velocity Verlet) or ``"numpy"`` (the SPAM
@@ -301,7 +305,12 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     into a ``results.h5`` marked incomplete, and :class:`~pyspam.errors.Interrupted` is raised
     (LAMMPS errors and instabilities keep their frames the same way). ``resume=True`` (see
     :func:`resume`) continues ``out`` from its last checkpoint and gives the same results as an
-    uninterrupted run, bit for bit (serial, same machine).
+    uninterrupted run, bit for bit (serial, same machine). ``checkpoint_every``: frames between
+    checkpoints (default: LAMMPS about every thousand steps,
+    :func:`pyspam.lammps_engine.checkpoint_interval`, since each checkpoint rebuilds LAMMPS's
+    neighbour lists; the numpy engine every frame); a resumed run repeats the frames after its
+    last one. It is an option of the run, not of its physics, though a LAMMPS run's last bits
+    depend on it (the rebuilds), as on ``nprocs``; recorded as the attribute ``checkpoint_every``.
 
     ``nprocs``, ``threads``, ``balance``, ``oversubscribe``: LAMMPS over MPI ranks and OpenMP
     threads (:func:`check_parallel`); recorded as the attributes ``np``, ``threads``, ``balance``.
@@ -333,6 +342,9 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
     if engine == "lammps" and scene.dim == 1:
         raise ParameterError("engine", "numpy in 1D (LAMMPS runs 2D and 3D systems)", engine)
     reversal = check_int("reversal", reversal, 0)
+    if checkpoint_every is None:
+        checkpoint_every = checkpoint_interval(scene.dump_every) if engine == "lammps" else 1
+    checkpoint_every = check_int("checkpoint-every", checkpoint_every, 1)
     t0 = time.perf_counter()
     if pair == "eam" and engine == "lammps" and not resume:  # a table too coarse: refused first
         new_run_dir(out, force, f"expand-L{scene.side}", create=False)
@@ -350,12 +362,12 @@ def expand(scene: FreeExpansion, out=None, *, engine: str = "lammps", integrator
         return _expand(scene, out, engine, integrator, pair, reversal, force, verbose,
                        command_line, resume, nprocs, threads, balance, parallel, eam_points,
                        max_table_error, eam_measured if pair == "eam" and engine == "lammps"
-                       and not resume else None, t0, analysis)
+                       and not resume else None, t0, analysis, checkpoint_every)
 
 
 def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, command_line, resume,
             nprocs, threads, balance, parallel, eam_points, max_table_error, eam_measured, t0,
-            analysis) -> ExpandReport:
+            analysis, checkpoint_every) -> ExpandReport:
     """:func:`expand` once its arguments are checked (``analysis``: the concurrent analysis, or
     None to analyse the dump after the MD)."""
     from .errors import InstabilityError, Interrupted, PyspamError
@@ -394,7 +406,8 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
                 raise
     if analysis is not None and not analysis.alive():  # it could not even start: the
         analysis = None                                   # analysis follows the MD
-    options = {"engine": engine, "integrator": integrator, "pair": pair, "reversal": reversal}
+    options = {"engine": engine, "integrator": integrator, "pair": pair, "reversal": reversal,
+               "checkpoint_every": checkpoint_every}
     if pair == "eam" and engine == "lammps":
         options.update(eam_points=int(eam_points), max_table_error=float(max_table_error))
         if not resume:
@@ -413,8 +426,10 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
     if analysis is not None:
         convert = None
         if binary:
-            text_frames = (json.loads((run_dir / CHECKPOINT_FILE).read_text())["frame"] + 1
-                           if resume else 0)
+            text_frames = 0
+            if resume:  # the frames up to the checkpoint: the text dump keeps them
+                ckpt = json.loads((run_dir / CHECKPOINT_FILE).read_text())
+                text_frames = ckpt.get("checkpoint_frame", ckpt["frame"]) + 1
             convert = {"run_dir": run_dir, "dim": scene.dim, "text_frames": text_frames}
         analysis.start(run_dir / DUMP_PART, run_dir / DUMP_FILE, dt=scene.dt,
                        kernel=scene.kernel, m=scene.m, eos=scene.eos, grid=scene.grid,
@@ -434,10 +449,11 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
                 md = run_lammps(scene, run_dir, state, pair, progress, resume=resume, stop=stop,
                                 nprocs=nprocs, threads=threads, balance=balance,
                                 eam_points=eam_points, pair_prepared=prepared,
-                                binary_frames=binary, check_table=table is None)
+                                binary_frames=binary, check_table=table is None,
+                                checkpoint_every=checkpoint_every)
             else:
                 md = run_numpy(scene, run_dir, state, integrator, progress, resume=resume,
-                               stop=stop)
+                               stop=stop, checkpoint_every=checkpoint_every)
     except (Interrupted, LammpsError, InstabilityError) as exc:
         exc.run_dir = run_dir
         if analysis is not None:  # the frames so far are analysed below, as after any run
@@ -563,7 +579,7 @@ def resume(run_dir, *, verbose: bool = False, command_line: str = "") -> ExpandR
     if not spec.is_file():
         raise OutputExistsError(f"resume: {str(run_dir)!r} holds no pyspam run ({RUN_FILE} missing)")
     data = json.loads(spec.read_text())
-    opts = data["options"]
+    opts = {"checkpoint_every": 1, **data["options"]}  # older runs: a checkpoint every frame
     ckpt = run_dir / ("checkpoint.json" if opts["engine"] == "lammps" else NUMPY_CHECKPOINT)
     if not ckpt.is_file():
         raise OutputExistsError(f"resume: {str(run_dir)!r} has no checkpoint yet; start it again "

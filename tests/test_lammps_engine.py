@@ -8,15 +8,15 @@ from pyspam.analysis import frame_quantities
 from pyspam.errors import LammpsError, ParameterError
 from pyspam.kernels import Lucy
 from pyspam.lammps_engine import (CHECKPOINT_FILE, CHECKPOINT_RESTARTS, DUMP_FILE, INPUT_FILE,
-                                  LOG_FILE, fill_template, load_lammps, run_free_expansion,
-                                  sort_interval)
+                                  LOG_FILE, checkpoint_interval, fill_template, load_lammps,
+                                  run_free_expansion, sort_interval)
 from pyspam.scenes import FreeExpansion
 from pyspam.pair_spec import TableSpec
 
 
-def run(tmp_path, x, v, lo, hi, h=6.0, dt=0.05, dump_every=10, frames=3):
+def run(tmp_path, x, v, lo, hi, h=6.0, dt=0.05, dump_every=10, frames=3, **kw):
     return run_free_expansion(tmp_path, x, v, lo, hi, pair=TableSpec(Lucy(h)), dt=dt,
-                              dump_every=dump_every, frames=frames)
+                              dump_every=dump_every, frames=frames, **kw)
 
 
 def uniform_lattice(side):
@@ -115,7 +115,7 @@ def test_energy_guard_stops_unstable_run(tmp_path):
 
 
 def test_template_takes_only_numbers_and_words():
-    good = {"skin": 1.0, "dt": 0.05, "dump_every": 5, "sort_every": 5,
+    good = {"skin": 1.0, "dt": 0.05, "dump_every": 5, "sort_every": 5, "restart_every": 10,
             "restart_first": "checkpoint-b.restart", "restart_second": "checkpoint-a.restart"}
     lines = fill_template("free_expansion", good)
     assert "timestep        0.050000000000000003" in lines
@@ -180,6 +180,44 @@ def test_frames_go_on_without_set_ups_and_each_checkpoint_holds_its_step(tmp_pat
         lmp.command(f"read_restart {tmp_path / name}")
         assert lmp.extract_global("ntimestep") == step, name
         lmp.close()
+
+
+@pytest.mark.parametrize("every, frames", [(128, 8), (1024, 1), (16, 62), (5000, 1), (300, 3),
+                                           (7, 143)])
+def test_checkpoints_come_about_a_thousand_steps_apart(every, frames):
+    assert checkpoint_interval(every) == frames
+
+
+def restart_step(path) -> int:
+    lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    try:
+        lmp.command(f"read_restart {path}")
+        return lmp.extract_global("ntimestep")
+    finally:
+        lmp.close()
+
+
+def test_checkpoints_every_few_frames_and_a_resume_repeats_the_frames_after_the_last(tmp_path):
+    """With a checkpoint every second frame LAMMPS writes its restart files on those frames'
+    steps only; checkpoint.json counts every frame and names the last checkpoint (frame 4 of
+    0-5). Resumed from it, the run repeats frame 5 and ends bit for bit as the whole run did:
+    positions, velocities, thermo and the dump's bytes."""
+    st = FreeExpansion(side=8).initial_state()
+    whole = run(tmp_path, st.x, st.v, st.box_lo, st.box_hi, dump_every=7, frames=6,
+                checkpoint_every=2)
+    assert "restart         14 checkpoint-b.restart checkpoint-a.restart" in (
+        tmp_path / INPUT_FILE).read_text().splitlines()
+    ckpt = json.loads((tmp_path / CHECKPOINT_FILE).read_text())
+    assert (ckpt["frame"], ckpt["checkpoint_frame"], ckpt["checkpoint_step"]) == (5, 4, 28)
+    assert ckpt["restart_file"] == CHECKPOINT_RESTARTS[0] and ckpt["checkpoint_every"] == 2
+    assert [restart_step(tmp_path / f) for f in CHECKPOINT_RESTARTS] == [28, 14]
+    dump = (tmp_path / DUMP_FILE).read_bytes()
+    again = run(tmp_path, st.x, st.v, st.box_lo, st.box_hi, dump_every=7, frames=6,
+                checkpoint_every=1, resume=True)  # the checkpoint's interval, not this one
+    assert "restart         14 " in (tmp_path / INPUT_FILE).read_text()
+    for name in ("x_final", "v_final", "step", "pe", "ke", "press"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(whole, name), err_msg=name)
+    assert (tmp_path / DUMP_FILE).read_bytes() == dump
 
 
 def test_a_checkpoint_whose_restart_file_holds_another_step_is_refused(tmp_path):

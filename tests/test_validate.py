@@ -160,7 +160,9 @@ def test_cli_engine_errors(tmp_path):
     for args, needle in [(["--engine", "gromacs"], "--engine must be one of lammps, numpy"),
                          (["--integrator", "rk4"], "--integrator must be one the lammps engine offers"),
                          (["--engine", "numpy", "--integrator", "euler"],
-                          "--integrator must be one the numpy engine offers: verlet, rk4")]:
+                          "--integrator must be one the numpy engine offers: verlet, rk4"),
+                         (["--checkpoint-every", "0"],
+                          "--checkpoint-every must be an integer >= 1")]:
         p = run_cli("expand", "--side", 8, *args, "--out", tmp_path / "x")
         assert p.returncode == 2 and needle in p.stderr
         assert len(p.stderr.strip().splitlines()) == 1 and not (tmp_path / "x").exists()
