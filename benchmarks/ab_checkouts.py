@@ -6,7 +6,8 @@ A ``pyspam shear`` step is LAMMPS's step plus the Gaussian ergostat, a Python ca
 of the step. This runs the same ``pyspam`` command (default a shear) from this checkout and from
 ``--base``
 (another checkout: ``git worktree add /tmp/base <commit>``; it is imported through
-``PYTHONPATH``, with this venv's packages), in alternating pairs whose order is drawn at random,
+``PYTHONPATH``, with this venv's packages, and its LAMMPS templates through a link
+``pyspam/lammps_inputs`` the script makes in a checkout that lacks one), in alternating pairs whose order is drawn at random,
 each a fresh process timed from outside, and prints, per code, the medians and ranges of the
 whole process's wall time, of its CPU time (user and system of the process and every
 descendant it waited for: MPI ranks, and the analysis process of a checkout before fb8a52c;
@@ -31,6 +32,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import importlib.resources
 import os
 import random
 import resource
@@ -64,6 +66,10 @@ sys.exit(code)
 """
 
 
+#: the checkout this venv's editable install imports its LAMMPS templates from
+INSTALLED = Path(str(importlib.resources.files("pyspam.lammps_inputs"))).resolve().parent
+
+
 def run(root: Path | None, args: list[str], out: Path, callback: bool = False) -> dict:
     env = dict(os.environ)
     if root is not None:
@@ -83,10 +89,13 @@ def run(root: Path | None, args: list[str], out: Path, callback: bool = False) -
         raise SystemExit(f"ab_checkouts: the run in {out} failed: {p.stderr.strip()}")
     with h5py.File(out / "results.h5", "r") as f:
         md = float(f.attrs["us_per_step"] if "us_per_step" in f.attrs else f.attrs["wall_md"])
-    code = subprocess.run([sys.executable, "-c", "import pyspam; print(pyspam.__file__)"], env=env,
-                          cwd=out.parent, capture_output=True, text=True).stdout.strip()
-    if root is not None and not code.startswith(str(root)):
-        raise SystemExit(f"ab_checkouts: {root} was not the code run ({code})")
+    code = subprocess.run([sys.executable, "-c", "import importlib.resources, pyspam; "
+                           "print(pyspam.__file__); "
+                           "print(importlib.resources.files('pyspam.lammps_inputs'))"],
+                          env=env, cwd=out.parent, capture_output=True, text=True).stdout.split()
+    if root is not None and not all(Path(c).resolve().is_relative_to(root.resolve())
+                                    for c in code):
+        raise SystemExit(f"ab_checkouts: {root} was not the code run ({' and '.join(code)})")
     row = {"wall": wall, "cpu": cpu, "md": md, "load": load}
     if args[0] != "shear":  # the time outside the MD (wall_md: LAMMPS's set-up and loop)
         row["outside"] = wall - md
@@ -113,6 +122,12 @@ def main(argv=None) -> int:
     for name in ("base", "this"):
         if not (getattr(a, name) / "pyspam" / "__init__.py").exists():
             p.error(f"--{name}: {getattr(a, name)} holds no pyspam checkout")
+        # the checkout's own LAMMPS templates: without this link pyspam.lammps_inputs would come
+        # from the editable install (this venv's checkout), whatever PYTHONPATH says
+        link = getattr(a, name) / "pyspam" / "lammps_inputs"
+        if (not link.exists() and (getattr(a, name) / "lammps_inputs").is_dir()
+                and getattr(a, name).resolve() != INSTALLED):
+            link.symlink_to(Path("..") / "lammps_inputs")
     here = a.this.resolve()
     rows = {"this": [], "base": []}
     with tempfile.TemporaryDirectory(prefix="shear_cost_") as tmp:
