@@ -39,21 +39,6 @@ def _die_with_parent() -> None:
         os._exit(0)
 
 
-def _prewarm() -> None:
-    """Import numba and load the compiled density sums a block's initial state needs (its
-    first call loads the cached machine code: 0.25-0.3 s here), before any request comes."""
-    try:
-        import numpy as np
-
-        from .fields import particle_fields
-        from .kernels import Lucy
-
-        x = np.stack(np.meshgrid(np.arange(4.0), np.arange(4.0)), axis=-1).reshape(-1, 2)
-        particle_fields(x, np.zeros_like(x), (13.0, 13.0), Lucy(6.0))
-    except Exception:  # only a warm-up: the real call reports its own errors
-        pass
-
-
 class _Follower:
     """Analyses the dump's frames as they become complete: binary frames (formatted into the text
     dump first) from their doubles, text frames (a resumed run's earlier ones, or a text dump)
@@ -272,7 +257,10 @@ def main() -> int:
         pickle.dump(msg, out, protocol=pickle.HIGHEST_PROTOCOL)
         out.flush()
 
-    _prewarm()
+    # nothing loaded ahead of the first message: the pipeline waits for the initial state it
+    # asks for first, while the imports the analysis needs can follow it (the MD takes longer)
+    import numpy  # noqa: F401  (what the initial state and every run need)
+
     figures: dict = {}  # the figures prepared so far, by kind: a later run's draw finds them warm
     while True:
         try:

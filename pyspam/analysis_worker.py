@@ -86,14 +86,18 @@ class ConcurrentAnalysis:
         self._timer = None
         self.ready = 0
         self._between_runs = True  # waiting for a run's first message: it may serve one
+        # its start-up (a fresh Python importing numpy: 0.3-0.4 s) still ahead of it; false for
+        # one started early (start_early) or kept from an earlier run (take)
+        self.starting = True
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "pyspam.analysis_serve"], stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, stderr=self._err, env=_worker_env(), process_group=0)
 
     def request_state(self, scene) -> None:
-        """Ask for ``scene.initial_state()``, computed here while the pipeline loads LAMMPS (the
-        block's needs numba's density sums: importing numba and loading its compiled kernels
-        is most of a second, which the pipeline's own process then never pays)."""
+        """Ask for ``scene.initial_state()``, computed here while the pipeline loads LAMMPS and
+        writes its pair table: a large block's needs numba's density sums (importing numba and
+        loading its compiled kernels is most of a second, which the pipeline's own process then
+        never pays), the default block's 0.08-0.13 s of numpy (issue 17)."""
         self._between_runs = False
         self._send(("state", scene))
 
@@ -243,13 +247,14 @@ IDLE_SECONDS = 300.0
 
 def start_early() -> None:
     """Start the analysis process now, before the caller's own imports (``pyspam expand`` calls
-    this before it builds its parser). The worker loads numba's compiled sums at once
-    (:func:`_prewarm`), so its 0.4-0.5 s of start-up overlaps the pipeline's instead of following
-    the first request (issue 17). Unused, it exits when this process does (end of its input)."""
+    this before it builds its parser), so that its 0.3-0.5 s of start-up overlaps the pipeline's
+    and it is ready for the first request, the initial state, when that comes (issue 17).
+    Unused, it exits when this process does (end of its input)."""
     with _IDLE_LOCK:
         if any(w.alive() for w in _IDLE):
             return
     worker = ConcurrentAnalysis()
+    worker.starting = False  # by the time the caller asks, its start-up is behind it
     with _IDLE_LOCK:
         _IDLE.append(worker)
 
@@ -265,6 +270,7 @@ def take() -> ConcurrentAnalysis:
             worker._timer.cancel()
             worker._timer = None
         if worker.alive():  # kept ones are between runs (release)
+            worker.starting = False
             return worker
         worker.close()
 

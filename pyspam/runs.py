@@ -375,9 +375,10 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
 
     prepared = False
     table = None  # a pair table the analysis process checks beside the MD
-    # the initial state: here if numpy is enough for it (0.02 s at the default N), else from
-    # the analysis process (numba's or scipy's sums: 0.4-0.6 s to load) while LAMMPS loads here
-    here = analysis is None or scene.state_in_numpy
+    # the initial state: from the analysis process while LAMMPS loads here and the pair table
+    # is written (numba's or scipy's sums, 0.4-0.6 s to load, or numpy's, 0.08-0.13 s at the
+    # default N), unless that process is only starting and numpy is enough: then here
+    here = analysis is None or (scene.state_in_numpy and analysis.starting)
     if not here:
         analysis.request_state(scene)
     if analysis is not None:
