@@ -4,7 +4,8 @@ computes the next frames.
 A serial run keeps one core busy with LAMMPS; the analysis, its imports (MDAnalysis, numba's
 kernels, h5py, matplotlib) and the results file and figure used to follow the MD on the same
 core. :class:`ConcurrentAnalysis` starts ``python -m pyspam.analysis_serve`` (the worker's own
-module) before the MD; the worker pays those imports at once, then reads each frame from the
+module) before the MD; the worker computes the run's initial state if asked (while the pipeline
+loads LAMMPS), pays those imports, then reads each frame from the
 dump as soon as the engine says it is complete (``frames_ready``), with MDAnalysis's own LAMMPS
 dump reader (:class:`pyspam.dump_reader.FastDumpReader`, kept open on the growing file), and
 computes it with :func:`pyspam.analysis.timestep_row`, the very function
