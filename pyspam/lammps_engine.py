@@ -47,8 +47,8 @@ from .pair_spec import EamSpec, LeptonSpec, TableSpec
 
 #: the runs here, and the session layer's names that callers have always imported from here
 __all__ = ["LammpsRecord", "run_free_expansion", "lammps_forces", "sample_trajectory",
-           "CHECKPOINT_FILE", "CHECKPOINT_RESTARTS", "CHECKPOINT_STEPS", "checkpoint_interval",
-           "SORT_EVERY", "sort_interval", "BALANCE",
+           "CHECKPOINT_FILE", "CHECKPOINT_RESTARTS", "CHECKPOINT_STEPS", "checkpoint_frame",
+           "checkpoint_interval", "SORT_EVERY", "sort_interval", "BALANCE",
            "BALANCE_EVERY", "BALANCE_THRESHOLD", "DATA_FILE", "DUMP_FILE", "DUMP_PART", "INPUT_FILE", "LOG_FILE",
            "SHARED_INPUT", "LammpsSession", "balance_commands", "check_close_pairs",
            "fill_template", "finalize_dump", "lammps_version", "load_lammps", "mpi_world",
@@ -78,6 +78,13 @@ def checkpoint_interval(dump_every: int) -> int:
     about this many steps (4 s of the default run here).
     """
     return max(1, round(CHECKPOINT_STEPS / int(dump_every)))
+
+
+def checkpoint_frame(ckpt: dict) -> int:
+    """The frame of the checkpoint ``checkpoint.json`` (read as ``ckpt``) names: a resume keeps
+    the frames up to it and runs the later ones again (a checkpoint written before
+    ``checkpoint_every`` existed was its own frame's)."""
+    return int(ckpt.get("checkpoint_frame", ckpt["frame"]))
 
 
 def sort_interval(dump_every: int) -> int:
@@ -330,7 +337,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
         ckpt = json.loads(ckpt_file.read_text())
         # a checkpoint written before checkpoint_every existed: one at every frame
         every = int(ckpt.get("checkpoint_every", 1))
-        last = {"checkpoint_frame": int(ckpt.get("checkpoint_frame", ckpt["frame"])),
+        last = {"checkpoint_frame": checkpoint_frame(ckpt),
                 **{k: ckpt.get(k) for k in ("checkpoint_step", "restart_file", "positions_file")}}
         first = last["checkpoint_frame"] + 1  # the frames after the checkpoint are run again
         rec = {k: list(ckpt[k][:first]) for k in ("step", "pe", "ke", "press")}

@@ -21,7 +21,7 @@ import numpy as np
 from . import __version__
 from .errors import LammpsError, OutputExistsError, ParameterError
 from .lammps_engine import (CHECKPOINT_FILE, DUMP_FILE, DUMP_PART, INPUT_FILE, LOG_FILE,
-                            checkpoint_interval, run_free_expansion)
+                            checkpoint_frame, checkpoint_interval, run_free_expansion)
 from .results import write_json_atomic, write_npz_atomic, write_results
 from .scenes import FreeExpansion, check_int
 from .series import SERIES, entropies_defined
@@ -430,7 +430,7 @@ def _expand(scene, out, engine, integrator, pair, reversal, force, verbose, comm
             text_frames = 0
             if resume:  # the frames up to the checkpoint: the text dump keeps them
                 ckpt = json.loads((run_dir / CHECKPOINT_FILE).read_text())
-                text_frames = ckpt.get("checkpoint_frame", ckpt["frame"]) + 1
+                text_frames = checkpoint_frame(ckpt) + 1
             convert = {"run_dir": run_dir, "dim": scene.dim, "text_frames": text_frames}
         analysis.start(run_dir / DUMP_PART, run_dir / DUMP_FILE, dt=scene.dt,
                        kernel=scene.kernel, m=scene.m, eos=scene.eos, grid=scene.grid,
