@@ -1,26 +1,24 @@
 """Benchmark: one ``pyspam`` command, this checkout against another, side by side: whole process,
 and for the shear its cost per step.
 
-A ``pyspam shear`` step is LAMMPS's step plus the Gaussian ergostat, a Python callback of
-``fix external`` (:mod:`pyspam.shear_ergostat`); at the small N of Table I the callback is most
-of the step. This runs the same ``pyspam`` command (default a shear) from this checkout and from
-``--base``
-(another checkout: ``git worktree add /tmp/base <commit>``; it is imported through
-``PYTHONPATH``, with this venv's packages, and its LAMMPS templates through a link
-``pyspam/lammps_inputs`` the script makes in a checkout that lacks one), in alternating pairs whose order is drawn at random,
-each a fresh process timed from outside, and prints, per code, the medians and ranges of the
-whole process's wall time, of its CPU time (user and system of the process and every
-descendant it waited for: MPI ranks, and the analysis process of a checkout before fb8a52c;
-from fb8a52c on the command ends without waiting for its idle analysis process, whose CPU is
-then not counted, so compare CPU only between checkouts on the same side of it), of the MD's
-time (a shear's microseconds per step, ``us_per_step`` of ``results.h5``: its MD loop, callback
-included; another run's ``wall_md``) and, but for the shear, of the wall time outside the MD
-(wall less ``wall_md``: what a change of the set-up or the exit moves), and the per-round
-ratios (this / base) and differences of the last. With ``--callback`` each process also times
-the ergostat's own call (``GaussianErgostat.__call__``, wrapped with ``time.perf_counter``: the
-module's wrapping around it is then outside the figure). With ``--check`` it also compares the
-two runs of the first pair with ``benchmarks/compare_runs.py`` (series, physics attributes and
-the start, bit for bit).
+A ``pyspam shear`` step is LAMMPS's step plus the Gaussian ergostat, a Python callback of ``fix
+external`` (:mod:`pyspam.shear_ergostat`); at the small N of Table I the callback is most of the
+step. This runs the same ``pyspam`` command (default a shear) from this checkout and from ``--base``
+(another checkout: ``git worktree add /tmp/base <commit>``; it is imported through ``PYTHONPATH``,
+with this venv's packages, and its LAMMPS templates through a link ``pyspam/lammps_inputs`` the
+script makes in a checkout that lacks one), in alternating pairs whose order is drawn at random,
+each a fresh process timed from outside, and prints, per code, the medians and ranges of the whole
+process's wall time, of its CPU time (user and system of the process and every descendant it waited
+for: MPI ranks, and the analysis process of a checkout before fb8a52c; from fb8a52c on the command
+ends without waiting for its idle analysis process, whose CPU is then not counted, so compare CPU
+only between checkouts on the same side of it), of the MD's time (a shear's microseconds per step,
+``us_per_step`` of ``results.h5``: its MD loop, callback included; another run's ``wall_md``) and,
+but for the shear, of the wall time outside the MD (wall less ``wall_md``: what a change of the
+set-up or the exit moves), and the per-round ratios (this / base) and differences of the last. With
+``--callback`` each process also times the ergostat's own call (``GaussianErgostat.__call__``,
+wrapped with ``time.perf_counter``: the module's wrapping around it is then outside the figure).
+With ``--check`` it also compares the two runs of the first pair with ``benchmarks/compare_runs.py``
+(series, physics attributes and the start, bit for bit).
 
 Usage::
 

@@ -163,6 +163,16 @@ def test_sort_interval_divides_the_frame_interval(every, sort):
     assert sort_interval(every) == sort and every % sort == 0
 
 
+def restart_step(path) -> int:
+    """The step a LAMMPS restart file holds (read back)."""
+    lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    try:
+        lmp.command(f"read_restart {path}")
+        return lmp.extract_global("ntimestep")
+    finally:
+        lmp.close()
+
+
 def test_frames_go_on_without_set_ups_and_each_checkpoint_holds_its_step(tmp_path):
     """After the guard's chunk the frames' runs go on without LAMMPS's set-up (``pre no``), and
     the checkpoint names the restart file LAMMPS wrote on the last frame's step (read back)."""
@@ -176,25 +186,13 @@ def test_frames_go_on_without_set_ups_and_each_checkpoint_holds_its_step(tmp_pat
     ckpt = json.loads((tmp_path / CHECKPOINT_FILE).read_text())
     assert ckpt["frame"] == 3 and ckpt["restart_file"] == CHECKPOINT_RESTARTS[1]
     for name, step in zip(CHECKPOINT_RESTARTS, (14, 21)):  # frames 2 and 3, alternating
-        lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
-        lmp.command(f"read_restart {tmp_path / name}")
-        assert lmp.extract_global("ntimestep") == step, name
-        lmp.close()
+        assert restart_step(tmp_path / name) == step, name
 
 
 @pytest.mark.parametrize("every, frames", [(128, 8), (1024, 1), (16, 62), (5000, 1), (300, 3),
                                            (7, 143)])
 def test_checkpoints_come_about_a_thousand_steps_apart(every, frames):
     assert checkpoint_interval(every) == frames
-
-
-def restart_step(path) -> int:
-    lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
-    try:
-        lmp.command(f"read_restart {path}")
-        return lmp.extract_global("ntimestep")
-    finally:
-        lmp.close()
 
 
 def test_checkpoints_every_few_frames_and_a_resume_repeats_the_frames_after_the_last(tmp_path):
