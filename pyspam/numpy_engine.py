@@ -264,7 +264,7 @@ class NumpyRecord:
     steps : int
         Steps taken.
     wall_time : float
-        Wall-clock seconds of the integration loop (dumps and energies included).
+        Wall-clock seconds of this call's integration loop (dumps and energies included).
     integrator : str
         Name of the integrator.
     dt : float
@@ -276,7 +276,11 @@ class NumpyRecord:
     internal, kinetic : ndarray, shape (F,)
         Internal and kinetic energies at the dumped frames.
     neighbour_builds, force_evaluations : int
-        Work counters.
+        Work counters of the whole run: a resumed run's (``start``) are those its checkpoint
+        carries plus this call's.
+    wall_time_all : float
+        :attr:`wall_time` plus, for a resumed run, the loop's seconds its checkpoint carries
+        (the earlier sessions' work up to that checkpoint).
     """
 
     steps: int
@@ -289,6 +293,7 @@ class NumpyRecord:
     kinetic: np.ndarray
     neighbour_builds: int
     force_evaluations: int
+    wall_time_all: float
 
     @property
     def total(self) -> np.ndarray:
@@ -356,7 +361,9 @@ def run(
         Densest state and fastest speed expected, for the stability estimate in that message.
     start : dict, optional
         Resume from a checkpoint: ``x``, ``v``, ``t``, ``step`` of the last frame and the lists
-        ``frames``, ``times``, ``internal``, ``kinetic`` up to it (as given to ``on_frame``).
+        ``frames``, ``times``, ``internal``, ``kinetic`` up to it, with the counters
+        ``neighbour_builds``, ``force_evaluations`` and ``wall_time`` so far (as given to
+        ``on_frame``; a checkpoint without the counters counts from zero).
         The forces are recomputed from ``x``, which gives bit-identical continuations (a fresh
         neighbour list gives the same forces as a cached one).
     on_frame : callable, optional
@@ -387,9 +394,13 @@ def run(
     lo = (0.0,) * cell.dim
     hi = tuple(float(L) for L in cell.sides)
     frames, times, internal, kinetic = [], [], [], []
+    builds0, calls0, wall0 = 0, 0, 0.0  # the counters of the sessions before a resumed one
     if start is not None:
         frames, times = list(start["frames"]), list(start["times"])
         internal, kinetic = list(start["internal"]), list(start["kinetic"])
+        builds0 = int(start.get("neighbour_builds", 0))
+        calls0 = int(start.get("force_evaluations", 0))
+        wall0 = float(start.get("wall_time", 0.0))
 
     def frame(state: State) -> None:
         e = force.energy(state.x, state.v)
@@ -403,7 +414,9 @@ def run(
             progress(state.step, steps)
         if on_frame is not None:
             on_frame(state, {"frames": frames, "times": times, "internal": internal,
-                             "kinetic": kinetic})
+                             "kinetic": kinetic, "neighbour_builds": builds0 + force.n_builds,
+                             "force_evaluations": calls0 + force.n_calls,
+                             "wall_time": wall0 + time.perf_counter() - t0})
         if stop is not None and stop.requested:
             from .errors import Interrupted
 
@@ -449,8 +462,9 @@ def run(
         times=np.asarray(times),
         internal=np.asarray(internal),
         kinetic=np.asarray(kinetic),
-        neighbour_builds=force.n_builds,
-        force_evaluations=force.n_calls,
+        neighbour_builds=builds0 + force.n_builds,
+        force_evaluations=calls0 + force.n_calls,
+        wall_time_all=wall0 + wall,
     )
     return state, record
 

@@ -218,7 +218,8 @@ def run_numpy(scene: FreeExpansion, run_dir: Path, state, integrator: str, progr
     wall = time.perf_counter() - t0
     info = {"engine": "numpy", "integrator": integrator, "pair_style": "spam-form (exact Lucy)",
             "method": f"numpy-{integrator}", "table_force_error": 0.0, "table_energy_error": 0.0,
-            "neighbour_builds": rec.neighbour_builds, "force_evaluations": rec.force_evaluations}
+            "neighbour_builds": rec.neighbour_builds, "force_evaluations": rec.force_evaluations,
+            "wall_md_all_sessions": rec.wall_time_all}
     x_final = cell.wrap(final.x) + state.box_lo
     return EngineRecord(np.asarray(rec.dump_steps), rec.total, x_final, final.v, rec.wall_time,
                      wall - rec.wall_time, info)

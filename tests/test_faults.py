@@ -70,8 +70,12 @@ def test_interrupt_keeps_work_and_resume_is_identical(tmp_path, uninterrupted, e
     assert attrs["complete"] == 1 and attrs["resumed"] == 1
     # times are this session's; the MD time of all sessions is kept beside them
     assert 0 <= attrs["wall_md_setup"] and attrs["wall_md"] <= attrs["wall_total"]
-    if engine == "lammps":
-        assert attrs["wall_md_all_sessions"] > attrs["wall_md"]
+    assert attrs["wall_md_all_sessions"] > attrs["wall_md"]
+    if engine == "numpy":  # its work counters are the whole run's: those up to the checkpoint
+        whole, _ = read_results(uninterrupted[engine] / "results.h5")  # and this session's
+        # the resumed session computes the checkpoint's forces again, in a fresh neighbour list
+        assert 0 < attrs["force_evaluations"] - whole["force_evaluations"] <= 2
+        assert abs(attrs["neighbour_builds"] - whole["neighbour_builds"]) <= 2
     assert_identical_runs(out, uninterrupted[engine])
 
 
