@@ -59,6 +59,9 @@ class AnalysisFailed(PyspamError):
 
 
 def _worker_env() -> dict:
+    """The analysis process's environment: this very pyspam first on its path. The process runs
+    ``python -P -m``, since ``-m`` alone puts the working directory first, where a checkout of
+    another pyspam version would then be the one imported."""
     import pyspam
 
     env = dict(os.environ)
@@ -90,8 +93,8 @@ class ConcurrentAnalysis:
         # its start-up (a fresh Python importing numpy: 0.3-0.4 s) still ahead of it; false for
         # one started early (start_early) or kept from an earlier run (take)
         self.starting = True
-        self._proc = subprocess.Popen(
-            [sys.executable, "-m", "pyspam.analysis_serve"], stdin=subprocess.PIPE,
+        self._proc = subprocess.Popen(  # -P: not the working directory's pyspam (_worker_env)
+            [sys.executable, "-P", "-m", "pyspam.analysis_serve"], stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, stderr=self._err, env=_worker_env(), process_group=0)
 
     def request_state(self, scene) -> None:

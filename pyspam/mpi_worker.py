@@ -206,7 +206,9 @@ def run_mpi(run_dir, x, v, box_lo, box_hi, *, pair, nprocs: int, progress=None, 
     os.replace(tmp, run_dir / STATE_FILE)
     write_json_atomic(run_dir / JOB_FILE, {"pair": _spec_to_json(pair), "kwargs": kwargs,
                                            "nprocs": int(nprocs)})
-    cmd = [*words, "-n", str(int(nprocs)), sys.executable, "-m", "pyspam.mpi_worker", str(run_dir)]
+    # -P: the ranks import this pyspam (_worker_env's path), not a package in the run directory
+    cmd = [*words, "-n", str(int(nprocs)), sys.executable, "-P", "-m", "pyspam.mpi_worker",
+           str(run_dir)]
     frames = int(kwargs.get("frames", 0))
     with open(run_dir / LOG_FILE, "w") as log:
         log.write(shlex.join(cmd) + "\n")

@@ -294,6 +294,22 @@ def test_an_early_worker_serves_a_run_in_another_working_directory(tmp_path, mon
     assert (tmp_path / "rel" / "results.h5").exists() and (tmp_path / "rel" / "entropy.png").exists()
 
 
+def test_the_worker_imports_this_pyspam_not_the_working_directorys(tmp_path):
+    """A run started in a directory holding another ``pyspam`` package (a checkout of another
+    version, say) analyses with the pipeline's own: ``python -m`` alone would put the working
+    directory first on the analysis process's path (seen: a benchmark's second checkout)."""
+    shadow = tmp_path / "pyspam"
+    shadow.mkdir()
+    (shadow / "__init__.py").write_text("open('shadow-imported', 'w').close()\n")
+    p = subprocess.run([sys.executable, "-P", "-m", "pyspam.cli", "expand", "--side", "8",
+                        "--t-end", "0.1", "--quiet", "--out", "run"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    assert not (tmp_path / "shadow-imported").exists()
+    assert "(it ran beside it)" in p.stdout  # and the analysis ran in that process
+    assert read_results(tmp_path / "run" / "results.h5")[0]["complete"] == 1
+
+
 def test_a_busy_worker_dies_with_its_pipeline(tmp_path):
     """SIGKILL of the pipeline ends its analysis process at once, busy or not (PR_SET_PDEATHSIG):
     an orphan would go on formatting frames while a resume formats the same ones."""
