@@ -1,0 +1,120 @@
+"""Benchmark (issue 17): LAMMPS's loop time chunk by chunk, pyspam against its own input replayed.
+
+Takes the ``bare`` directory that ``overhead.py --also replay --keep DIR`` leaves (``DIR/bare``:
+the run's ``replay.in``, its data file and pair table) and runs, in every round and in an order
+drawn at random (``--seed``), each in a fresh process:
+
+- ``pyspam``: ``pyspam expand --quiet`` (defaults, as ``overhead.py`` ran it);
+- ``replay``: a bare Python running ``replay.in`` through the LAMMPS module (``lmp.file``), as
+  ``overhead.py``'s replay does;
+- ``lines``: the same line by line (``lmp.command``) in a Python that has imported numpy and
+  ``pyspam.runs`` first (the pipeline's process without the pipeline);
+- ``work``: ``lines`` with, after each chunk, what the pipeline does there: the velocities
+  gathered and summed, the thermo read, a JSON record of the frames so far written and renamed.
+
+The 41 chunks' ``Loop time`` lines of each log give, by the median over the rounds, the sums over
+ranges of chunks: the first chunks (the gas dense, the analysis process importing beside them)
+apart from the later ones.
+
+Usage::
+
+    python benchmarks/overhead.py --pairs 1 --also replay --keep /tmp/ovh
+    python benchmarks/chunk_profile.py /tmp/ovh/bare [--rounds 5] [--seed 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import random
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+VENV_BIN = Path(sys.executable).parent
+LOOP = re.compile(r"^Loop time of ([0-9.eE+-]+)", re.M)
+REPLAY = r"""
+import ctypes, importlib.metadata, json, os, sys
+mode = sys.argv[3]
+if mode != "replay":
+    import numpy as np, pyspam.runs  # noqa: F401
+for f in importlib.metadata.files("mpich") or ():
+    if str(f).endswith("libmpi.so.12"):
+        ctypes.CDLL(str(f.locate()), mode=ctypes.RTLD_GLOBAL)
+from lammps import lammps
+lmp = lammps(cmdargs=["-screen", "none", "-nocite", "-log", sys.argv[2]])
+if mode == "replay":
+    lmp.file(sys.argv[1])
+else:
+    rec = {"ke": [], "pe": [], "step": []}
+    n = None
+    for line in open(sys.argv[1]):
+        lmp.command(line.rstrip("\n"))
+        if mode == "work" and line.startswith("run ") and not line.startswith("run 0"):
+            n = n or lmp.get_natoms()
+            v = np.ctypeslib.as_array(lmp.gather_atoms("v", 1, 3), shape=(3 * n,))
+            rec["ke"].append(0.5 * float(np.sum(v * v)))
+            rec["pe"].append(lmp.get_thermo("pe"))
+            rec["step"].append(lmp.get_thermo("step"))
+            with open(".record.tmp", "w") as out:
+                out.write(json.dumps(rec, indent=1, sort_keys=True))
+            os.replace(".record.tmp", "record.json")
+lmp.close()
+"""
+RANGES = ((1, 4), (4, 12), (12, 41), (0, 41))
+
+
+def loops(log: Path) -> list[float]:
+    return [float(t) for t in LOOP.findall(log.read_text())]
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("bare", type=Path, help="overhead.py --keep DIR's bare/ directory")
+    p.add_argument("--rounds", type=int, default=5)
+    p.add_argument("--seed", type=int, default=5)
+    args = p.parse_args(argv)
+    if not (args.bare / "replay.in").exists():
+        p.error(f"{args.bare}/replay.in does not exist (run overhead.py --also replay --keep)")
+    work = Path(tempfile.mkdtemp(prefix="pyspam-chunks-"))
+    bare = work / "bare"
+    shutil.copytree(args.bare, bare, ignore=shutil.ignore_patterns("frames"))
+    (bare / "frames").mkdir()
+
+    def run(kind: str, k) -> list[float]:
+        if kind == "pyspam":
+            out = work / f"pyspam-{k}"
+            subprocess.run([str(VENV_BIN / "pyspam"), "expand", "--quiet", "--out", str(out)],
+                           check=True, cwd=work, stdout=subprocess.DEVNULL)
+            return loops(out / "log.lammps")
+        log = work / f"log.{kind}-{k}"
+        subprocess.run([sys.executable, "-c", REPLAY, "replay.in", str(log), kind], cwd=bare,
+                       check=True)
+        return loops(log)
+
+    kinds = ["pyspam", "replay", "lines", "work"]
+    res: dict[str, list[list[float]]] = {k: [] for k in kinds}
+    run("pyspam", "warm")
+    rng = random.Random(args.seed)
+    for r in range(args.rounds):
+        order = list(kinds)
+        rng.shuffle(order)
+        for kind in order:
+            res[kind].append(run(kind, r))
+        print(f"round {r + 1}: " + ", ".join(f"{k} {sum(res[k][-1]):.3f} s" for k in kinds),
+              flush=True)
+    print(f"\n{args.rounds} rounds (seed {args.seed}); LAMMPS loop seconds, medians over the "
+          "rounds\n")
+    print("| chunks | " + " | ".join(kinds) + " |\n|---|" + "---|" * len(kinds))
+    for lo, hi in RANGES:
+        cells = [f"{statistics.median(sum(x[lo:hi]) for x in res[k]):.3f}" for k in kinds]
+        print(f"| {lo}-{hi - 1} | " + " | ".join(cells) + " |")
+    shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
