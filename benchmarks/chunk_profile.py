@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import random
-import re
 import shutil
 import statistics
 import subprocess
@@ -34,36 +33,26 @@ import sys
 import tempfile
 from pathlib import Path
 
-VENV_BIN = Path(sys.executable).parent
-LOOP = re.compile(r"^Loop time of ([0-9.eE+-]+)", re.M)
-REPLAY = r"""
-import ctypes, importlib.metadata, json, os, sys
-mode = sys.argv[3]
-if mode != "replay":
-    import numpy as np, pyspam.runs  # noqa: F401
-for f in importlib.metadata.files("mpich") or ():
-    if str(f).endswith("libmpi.so.12"):
-        ctypes.CDLL(str(f.locate()), mode=ctypes.RTLD_GLOBAL)
-from lammps import lammps
-lmp = lammps(cmdargs=["-screen", "none", "-nocite", "-log", sys.argv[2]])
-if mode == "replay":
-    lmp.file(sys.argv[1])
-else:
-    rec = {"ke": [], "pe": [], "step": []}
-    n = None
-    for line in open(sys.argv[1]):
-        lmp.command(line.rstrip("\n"))
-        if mode == "work" and line.startswith("run ") and not line.startswith("run 0"):
-            n = n or lmp.get_natoms()
-            v = np.ctypeslib.as_array(lmp.gather_atoms("v", 1, 3), shape=(3 * n,))
-            rec["ke"].append(0.5 * float(np.sum(v * v)))
-            rec["pe"].append(lmp.get_thermo("pe"))
-            rec["step"].append(lmp.get_thermo("step"))
-            with open(".record.tmp", "w") as out:
-                out.write(json.dumps(rec, indent=1, sort_keys=True))
-            os.replace(".record.tmp", "record.json")
-lmp.close()
-"""
+from overhead import BARE, LOOP, PYSPAM  # this directory's: the replay is overhead.py's
+
+#: ``lines`` and ``work``: overhead.py's bare program, its input given line by line after numpy
+#: and pyspam.runs are imported, and for ``work`` the pipeline's per-chunk Python after each run
+assert "lmp.file(sys.argv[1])\n" in BARE, "overhead.BARE changed: adapt LINES"
+LINES = "import json, os\nimport numpy as np, pyspam.runs  # noqa: F401\n" + BARE.replace(
+    "lmp.file(sys.argv[1])\n", r"""
+rec, n = {"ke": [], "pe": [], "step": []}, None
+for line in open(sys.argv[1]):
+    lmp.command(line.rstrip("\n"))
+    if sys.argv[3] == "work" and line.startswith("run ") and not line.startswith("run 0"):
+        n = n or lmp.get_natoms()
+        v = np.ctypeslib.as_array(lmp.gather_atoms("v", 1, 3), shape=(3 * n,))
+        rec["ke"].append(0.5 * float(np.sum(v * v)))
+        rec["pe"].append(lmp.get_thermo("pe"))
+        rec["step"].append(lmp.get_thermo("step"))
+        with open(".record.tmp", "w") as out:
+            out.write(json.dumps(rec, indent=1, sort_keys=True))
+        os.replace(".record.tmp", "record.json")
+""")
 RANGES = ((1, 4), (4, 12), (12, 41), (0, 41))
 
 
@@ -87,11 +76,12 @@ def main(argv=None) -> int:
     def run(kind: str, k) -> list[float]:
         if kind == "pyspam":
             out = work / f"pyspam-{k}"
-            subprocess.run([str(VENV_BIN / "pyspam"), "expand", "--quiet", "--out", str(out)],
+            subprocess.run([PYSPAM, "expand", "--quiet", "--out", str(out)],
                            check=True, cwd=work, stdout=subprocess.DEVNULL)
             return loops(out / "log.lammps")
         log = work / f"log.{kind}-{k}"
-        subprocess.run([sys.executable, "-c", REPLAY, "replay.in", str(log), kind], cwd=bare,
+        program = BARE if kind == "replay" else LINES
+        subprocess.run([sys.executable, "-c", program, "replay.in", str(log), kind], cwd=bare,
                        check=True)
         return loops(log)
 

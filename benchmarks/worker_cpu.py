@@ -23,15 +23,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+from overhead import PYSPAM, loop_seconds  # this directory's
+
 TICK = os.sysconf("SC_CLK_TCK")
-LOOP = re.compile(r"^Loop time of ([0-9.eE+-]+)", re.M)
 AT = (0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0, 32.0)
 
 
@@ -75,7 +75,7 @@ def one_run(pyspam: str, extra: list[str]) -> None:
     wall = time.perf_counter() - t0
     if proc.returncode:
         raise SystemExit(f"pyspam expand failed ({proc.returncode})")
-    loop = sum(float(t) for t in LOOP.findall((out / "log.lammps").read_text()))
+    loop = loop_seconds(out / "log.lammps")
     print(f"wall {wall:.2f} s, LAMMPS loop {loop:.2f} s")
     print("| wall (s) | pipeline CPU (s) | analysis process CPU (s) |\n|---|---|---|")
     for t in AT:
@@ -91,8 +91,7 @@ def main(argv=None) -> int:
     p.add_argument("--variant", default=None, help="a checkout with its own .venv")
     p.add_argument("extra", nargs="*", help="arguments for pyspam expand (after --)")
     args = p.parse_args(argv)
-    pyspam = (str(Path(args.variant) / ".venv/bin/pyspam") if args.variant
-              else str(Path(sys.executable).parent / "pyspam"))
+    pyspam = str(Path(args.variant) / ".venv/bin/pyspam") if args.variant else PYSPAM
     for _ in range(args.runs):
         one_run(pyspam, args.extra)
     return 0
