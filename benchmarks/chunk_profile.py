@@ -14,7 +14,8 @@ drawn at random (``--seed``), each in a fresh process:
 
 The 41 chunks' ``Loop time`` lines of each log give, by the median over the rounds, the sums over
 ranges of chunks: the first chunks (the gas dense, the analysis process importing beside them)
-apart from the later ones.
+apart from the later ones; then the ratios of whole loops within each round, pyspam against the
+replay, the replay's environment (``lines``) and the pipeline's per-chunk work (``work``) apart.
 
 Usage::
 
@@ -102,6 +103,12 @@ def main(argv=None) -> int:
     for lo, hi in RANGES:
         cells = [f"{statistics.median(sum(x[lo:hi]) for x in res[k]):.3f}" for k in kinds]
         print(f"| {lo}-{hi - 1} | " + " | ".join(cells) + " |")
+    print("\nround by round (the machine's drift falls on both of a pair alike), medians "
+          "(ranges):\n")
+    for a, b in (("pyspam", "replay"), ("lines", "replay"), ("work", "lines"), ("pyspam", "work")):
+        ratios = [sum(x) / sum(y) for x, y in zip(res[a], res[b])]
+        print(f"- {a} / {b}: {statistics.median(ratios):.3f} "
+              f"({min(ratios):.3f}-{max(ratios):.3f})")
     shutil.rmtree(work, ignore_errors=True)
     return 0
 
