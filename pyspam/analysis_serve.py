@@ -1,4 +1,4 @@
-"""Pipeline layer: the analysis process itself, ``python -m pyspam.analysis_serve``, which
+"""Pipeline layer: the analysis process itself, ``python -P -m pyspam.analysis_serve``, which
 :class:`pyspam.analysis_worker.ConcurrentAnalysis` starts and talks to (the design, the messages
 and the kept worker are described there).
 

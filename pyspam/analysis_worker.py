@@ -3,7 +3,7 @@ computes the next frames.
 
 A serial run keeps one core busy with LAMMPS; the analysis, its imports (MDAnalysis, numba's
 kernels, h5py, matplotlib) and the results file and figure used to follow the MD on the same
-core. :class:`ConcurrentAnalysis` starts ``python -m pyspam.analysis_serve`` (the worker's own
+core. :class:`ConcurrentAnalysis` starts ``python -P -m pyspam.analysis_serve`` (the worker's own
 module) before the MD; the worker computes the run's initial state if asked (while the pipeline
 loads LAMMPS), pays those imports, then reads each frame from the
 dump as soon as the engine says it is complete (``frames_ready``), with MDAnalysis's own LAMMPS
@@ -42,11 +42,11 @@ import atexit
 import os
 import pickle
 import subprocess
-import sys
 import tempfile
 import threading
 from pathlib import Path
 
+from .child import child_env, module_command
 from .errors import PyspamError
 
 
@@ -56,20 +56,6 @@ class AnalysisFailed(PyspamError):
     def __init__(self, message: str, frames_done: int):
         super().__init__(message)
         self.frames_done = frames_done
-
-
-def _worker_env() -> dict:
-    """The analysis process's environment: this very pyspam first on its path. The process runs
-    ``python -P -m``, since ``-m`` alone puts the working directory first, where a checkout of
-    another pyspam version would then be the one imported."""
-    import pyspam
-
-    env = dict(os.environ)
-    root = str(Path(pyspam.__file__).resolve().parent.parent)  # this very pyspam, importable
-    env["PYTHONPATH"] = os.pathsep.join([root] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH")
-                                                  else []))
-    env[PARENT_ENV] = str(os.getpid())
-    return env
 
 
 PARENT_ENV = "PYSPAM_ANALYSIS_PARENT"
@@ -93,9 +79,10 @@ class ConcurrentAnalysis:
         # its start-up (a fresh Python importing numpy: 0.3-0.4 s) still ahead of it; false for
         # one started early (start_early) or kept from an earlier run (take)
         self.starting = True
-        self._proc = subprocess.Popen(  # -P: not the working directory's pyspam (_worker_env)
-            [sys.executable, "-P", "-m", "pyspam.analysis_serve"], stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE, stderr=self._err, env=_worker_env(), process_group=0)
+        self._proc = subprocess.Popen(  # this very pyspam's module (pyspam.child)
+            module_command("pyspam.analysis_serve"), stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE, stderr=self._err,
+            env=child_env(**{PARENT_ENV: str(os.getpid())}), process_group=0)
 
     def request_state(self, scene) -> None:
         """Ask for ``scene.initial_state()``, computed here while the pipeline loads LAMMPS and

@@ -1,9 +1,9 @@
 """Engine layer, MPI: ``pyspam expand --np K`` runs the LAMMPS MD of a free expansion over K ranks.
 
 The LAMMPS Python module runs one decomposed simulation when Python itself runs under ``mpiexec``.
-So the pipeline (the parent, serial) hands the engine call to ``mpiexec -n K <python> -m
-pyspam.mpi_worker RUN_DIR`` and waits; everything before and after the MD (scene, dump analysis,
-HDF5) stays in the parent, exactly as in a serial run.
+So the pipeline (the parent, serial) hands the engine call to ``mpiexec -n K <python> -P -m
+pyspam.mpi_worker RUN_DIR`` (:mod:`pyspam.child`) and waits; everything before and after the MD
+(scene, dump analysis, HDF5) stays in the parent, exactly as in a serial run.
 
 Parent side, :func:`run_mpi`
     writes the call, :func:`pyspam.lammps_engine.run_free_expansion`'s arguments, to
@@ -45,6 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .child import child_env, module_command
 from .errors import InstabilityError, Interrupted, LammpsError, ParameterError, PyspamError
 from .results import write_json_atomic
 
@@ -127,17 +128,6 @@ def _json_default(value):
     raise TypeError(f"not JSON-able: {type(value).__name__}")
 
 
-def _worker_env(threads: int) -> dict:
-    import pyspam
-
-    env = dict(os.environ)
-    root = str(Path(pyspam.__file__).resolve().parent.parent)  # pyspam importable on every rank
-    env["PYTHONPATH"] = os.pathsep.join([root] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH")
-                                                  else []))
-    env["OMP_NUM_THREADS"] = str(int(threads))  # numpy & co. in each rank: no more than that
-    return env
-
-
 def _rebuild(info: dict, stop) -> PyspamError:
     """The parent's exception for a rank's ``mpi_error.<rank>.json``."""
     kind, msg, step = info["type"], info["message"], info.get("step")
@@ -206,15 +196,16 @@ def run_mpi(run_dir, x, v, box_lo, box_hi, *, pair, nprocs: int, progress=None, 
     os.replace(tmp, run_dir / STATE_FILE)
     write_json_atomic(run_dir / JOB_FILE, {"pair": _spec_to_json(pair), "kwargs": kwargs,
                                            "nprocs": int(nprocs)})
-    # -P: the ranks import this pyspam (_worker_env's path), not a package in the run directory
-    cmd = [*words, "-n", str(int(nprocs)), sys.executable, "-P", "-m", "pyspam.mpi_worker",
-           str(run_dir)]
+    # every rank runs this very pyspam's module (pyspam.child), not a package in the run dir
+    cmd = [*words, "-n", str(int(nprocs)), *module_command("pyspam.mpi_worker"), str(run_dir)]
     frames = int(kwargs.get("frames", 0))
     with open(run_dir / LOG_FILE, "w") as log:
         log.write(shlex.join(cmd) + "\n")
         log.flush()
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=run_dir,
-                                env=_worker_env(kwargs.get("threads", 1)), process_group=0)
+                                # numpy & co. in each rank: no more threads than its own
+                                env=child_env(OMP_NUM_THREADS=str(int(kwargs.get("threads", 1)))),
+                                process_group=0)
 
     def forward():
         if proc.poll() is None:
