@@ -9,13 +9,14 @@ commands merged into one. Both are timed from outside, start to exit (``time.per
 around ``subprocess.run``). One warm-up pair, then ``--pairs`` rounds, each running every
 contestant once in an order drawn at random (``--seed``), so that a drift of the machine falls on
 all alike (until session 13 pyspam always went first); the machine's 1-minute load
-(``os.getloadavg``) is recorded before and after each process. The ratio is taken pair by pair (pyspam / bare of the
-same pair); the table gives medians and ranges. Each process's LAMMPS loop times (the sum of
-the ``Loop time`` lines of its ``log.lammps``) split its wall time in two: the MD loop, whose
-ratio holds the machine's noise and the analysis's share of the cores, and the rest (start-up,
-set-up, the time after the MD), whose difference, pyspam's minus bare's, is the pipeline's fixed
-cost, hardly touched by the noise of the loop. Extra settings (``--setting skin=0.5`` ...) are
-not taken: this measures the pipeline as a user runs it.
+(``os.getloadavg``) is recorded before and after each process, and the cores' time the
+hypervisor took meanwhile (``/proc/stat``'s steal, which no load average shows). The ratio is
+taken pair by pair (pyspam / bare of the same pair); the table gives medians and ranges. Each
+process's LAMMPS loop times (the sum of the ``Loop time`` lines of its ``log.lammps``) split its
+wall time in two: the MD loop, whose ratio holds the machine's noise and the analysis's share
+of the cores, and the rest (start-up, set-up, the time after the MD), whose difference, pyspam's
+minus bare's, is the pipeline's fixed cost, hardly touched by the noise of the loop. Extra
+settings (``--setting skin=0.5`` ...) are not taken: this measures the pipeline as a user runs it.
 
 ``--also after`` adds to every round ``pyspam expand`` with the analysis after the MD (the API's
 ``concurrent_analysis=False``; the command still starts its analysis process, which then waits
@@ -108,16 +109,24 @@ def loop_seconds(log: Path) -> float:
     return sum(float(t) for t in LOOP.findall(log.read_text()))
 
 
+def stolen() -> float:
+    """CPU seconds the hypervisor has taken from this machine's cores since boot (the ``steal``
+    column of ``/proc/stat``, all cores): time a virtual core was ready to run and its host ran
+    something else, which the load average does not show."""
+    fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
+    return int(fields[8]) / os.sysconf("SC_CLK_TCK") if len(fields) > 8 else 0.0
+
+
 def timed(cmd, cwd, env=None) -> dict:
-    load0 = os.getloadavg()[0]
+    load0, steal0 = os.getloadavg()[0], stolen()
     tic = time.perf_counter()
     proc = subprocess.run(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                           text=True)
     wall = time.perf_counter() - tic
-    load1 = os.getloadavg()[0]
+    load1, steal1 = os.getloadavg()[0], stolen()
     if proc.returncode:
         raise SystemExit(f"{shlex.join(cmd)} failed ({proc.returncode}): {proc.stderr[-2000:]}")
-    return {"wall": wall, "load_before": load0, "load_after": load1}
+    return {"wall": wall, "load_before": load0, "load_after": load1, "steal": steal1 - steal0}
 
 
 def med_range(values) -> str:
@@ -207,14 +216,17 @@ def main(argv=None) -> int:
         rows.append(row)
         print(f"round {k + 1}: " + ", ".join(
             f"{w} {row[w]['wall']:.3f} s, loop {row[w]['loop']:.3f} s (load "
-            f"{row[w]['load_before']:.2f}->{row[w]['load_after']:.2f})" for w in order)
+            f"{row[w]['load_before']:.2f}->{row[w]['load_after']:.2f}, steal "
+            f"{row[w]['steal']:.2f} s)" for w in order)
             + f"; ratio {row['ratio']:.3f}", flush=True)
     attrs = json.loads((out / "run.json").read_text())
     n = (side or 64) ** 2
     loads = [r[w][x] for r in rows for w in contestants for x in ("load_before", "load_after")]
+    steal = [r[w]["steal"] / r[w]["wall"] for r in rows for w in contestants]
     print(f"\nN = {n}, pyspam expand --quiet {shlex.join(extra)}, {args.pairs} rounds after a "
           f"warm-up, each in an order drawn at random (seed {args.seed}); load "
-          f"{min(loads):.2f}-{max(loads):.2f}\n")
+          f"{min(loads):.2f}-{max(loads):.2f}; cores' time stolen by the host "
+          f"{min(steal):.1%}-{max(steal):.1%} of a process's wall time (all cores)\n")
     what = " ".join(["pyspam expand --quiet", *map(shlex.quote, extra)])
     names = {"pyspam": f"`{what}`", "other": f"the same from {args.compare}",
              "after": "the same, the analysis after the MD (`concurrent_analysis=False`)",

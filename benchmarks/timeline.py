@@ -61,6 +61,30 @@ def total_function(owner, name: str, key=None) -> None:
     setattr(owner, name, g)
 
 
+def watch_state_reply(cls) -> None:
+    """Mark when the analysis process's reply to the initial-state request becomes readable (a
+    thread waiting on its pipe, reading nothing), beside the pipeline's own "state start" (when
+    it asks for the reply): how far ahead of the pipeline the other process's path is."""
+    import select
+    import threading
+
+    f = cls.request_state
+
+    def g(self, *a, **k):
+        mark("state requested")
+        r = f(self, *a, **k)
+        fd = self._proc.stdout.fileno()
+
+        def wait():
+            select.select([fd], [], [])
+            mark("state readable (the analysis process's reply)")
+
+        threading.Thread(target=wait, daemon=True).start()
+        return r
+
+    cls.request_state = g
+
+
 def main(argv=None) -> int:
     import pyspam.cli as cli
     from pyspam.analysis_worker import start_early
@@ -77,6 +101,7 @@ def main(argv=None) -> int:
 
     for name in ("core_versions", "run_lammps"):
         wrap_function(runs, name)
+    watch_state_reply(ConcurrentAnalysis)
     for cls, name in ((scenes.FreeExpansion, "initial_state"), (loop.ChunkLoop, "run"),
                       (ConcurrentAnalysis, "state"), (ConcurrentAnalysis, "series"),
                       (ConcurrentAnalysis, "write")):
