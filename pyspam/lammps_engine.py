@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,7 +48,8 @@ from .pair_spec import EamSpec, LeptonSpec, TableSpec
 
 #: the runs here, and the session layer's names that callers have always imported from here
 __all__ = ["LammpsRecord", "run_free_expansion", "lammps_forces", "sample_trajectory",
-           "CHECKPOINT_FILE", "CHECKPOINT_RESTARTS", "CHECKPOINT_STEPS", "checkpoint_frame",
+           "CHECKPOINT_FILE", "CHECKPOINT_RESTARTS", "CHECKPOINT_STEPS", "THERMO_FILE",
+           "checkpoint_frame", "read_thermo",
            "checkpoint_interval", "SORT_EVERY", "sort_interval", "BALANCE",
            "BALANCE_EVERY", "BALANCE_THRESHOLD", "DATA_FILE", "DUMP_FILE", "DUMP_PART", "INPUT_FILE", "LOG_FILE",
            "SHARED_INPUT", "LammpsSession", "balance_commands", "check_close_pairs",
@@ -55,6 +57,12 @@ __all__ = ["LammpsRecord", "run_free_expansion", "lammps_forces", "sample_trajec
            "omp_commands", "reopen_dump", "setup_commands", "write_data_file"]
 
 CHECKPOINT_FILE = "checkpoint.json"
+#: the thermo of every frame so far, one JSON line ``[step, pe, ke, press]`` a frame, appended as
+#: each frame ends: ``checkpoint.json`` holding the whole record grew with the frames, and
+#: rewriting it at every frame cost 3.8 s of a 23 s run of 1001 frames (issue 17)
+THERMO_FILE = "checkpoint-thermo.jsonl"
+#: the thermo quantities a LAMMPS run records at every frame, in THERMO_FILE's order
+THERMO_KEYS = ("step", "pe", "ke", "press")
 #: checkpoint c's restart file (frame c * checkpoint_every's) is ``CHECKPOINT_RESTARTS[c % 2]``
 CHECKPOINT_RESTARTS = ("checkpoint-a.restart", "checkpoint-b.restart")
 #: a LAMMPS run's checkpoints come about this many steps apart by default
@@ -85,6 +93,49 @@ def checkpoint_frame(ckpt: dict) -> int:
     the frames up to it and runs the later ones again (a checkpoint written before
     ``checkpoint_every`` existed was its own frame's)."""
     return int(ckpt.get("checkpoint_frame", ckpt["frame"]))
+
+
+def read_thermo(run_dir, ckpt: dict, frames: int) -> dict:
+    """The thermo record (:data:`THERMO_KEYS`, lists) of a run's first ``frames`` frames, from
+    :data:`THERMO_FILE` (or, for a run checkpointed before that file existed, from the lists in
+    ``checkpoint.json``, read as ``ckpt``).
+
+    Raises
+    ------
+    LammpsError
+        If the record holds fewer frames, or a line of it is not a frame's.
+    """
+    if "step" in ckpt:  # written before THERMO_FILE: the record in checkpoint.json
+        rows = list(zip(*(ckpt[k] for k in THERMO_KEYS)))
+    else:
+        path = Path(run_dir) / THERMO_FILE
+        rows = []
+        try:
+            with open(path) as f:
+                for line in f:
+                    if len(rows) == frames:
+                        break
+                    rows.append(json.loads(line))
+        except FileNotFoundError:
+            raise LammpsError(f"the checkpoint cannot be resumed: {path} is missing") from None
+        except ValueError:
+            raise LammpsError(f"the checkpoint cannot be resumed: line {len(rows) + 1} of {path} "
+                              "is not a frame's thermo") from None
+    if len(rows) < frames or any(len(r) != len(THERMO_KEYS) for r in rows[:frames]):
+        raise LammpsError(f"the checkpoint cannot be resumed: its thermo record holds "
+                          f"{len(rows)} frames, not the {frames} up to the checkpoint")
+    return {k: [r[i] for r in rows[:frames]] for i, k in enumerate(THERMO_KEYS)}
+
+
+def _open_thermo(run_dir: Path, rec: dict):
+    """:data:`THERMO_FILE` holding ``rec``'s frames (none for a new run, a resumed run's up to
+    its checkpoint), open for appending the next ones."""
+    path = run_dir / THERMO_FILE
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "w") as f:
+        f.writelines(json.dumps(list(row)) + "\n" for row in zip(*(rec[k] for k in THERMO_KEYS)))
+    os.replace(tmp, path)  # other ranks may be reading the old one's first lines
+    return open(path, "a")
 
 
 def sort_interval(dump_every: int) -> int:
@@ -145,19 +196,19 @@ def _explain(exc: LammpsError, dt: float, h: float, rho_max: float, v_max: float
 
 
 class _FrameActions(ChunkActions):
-    """The free expansion's actions: one chunk per dumped frame, then its thermo,
-    ``checkpoint.json`` (the thermo so far, the frames done and the last checkpoint: the restart
-    file LAMMPS wrote on every ``every``-th frame's step) and progress; the energy
-    guard (``lammps_inputs/guard.in``) from the first frame on, its reference the energy there,
-    checked on every frame's last step. There LAMMPS tallies the potential energy for the thermo
-    output anyway; any ``fix halt`` on a variable makes it tally the energy on the fix's own steps
-    too, and checking every 10 steps cost 0.26-0.3 s of the default run's 5.7 s (issue 17,
+    """The free expansion's actions: one chunk per dumped frame, then its thermo, appended to
+    :data:`THERMO_FILE`, then ``checkpoint.json`` (the frames done and the last checkpoint: the
+    restart file LAMMPS wrote on every ``every``-th frame's step) and progress; the energy guard
+    (``lammps_inputs/guard.in``) from the first frame on, its reference the energy there, checked on
+    every frame's last step. There LAMMPS tallies the potential energy for the thermo output anyway;
+    any ``fix halt`` on a variable makes it tally the energy on the fix's own steps too, and
+    checking every 10 steps cost 0.26-0.3 s of the default run's 5.7 s (issue 17,
     benchmarks/RESULTS.md). A blow-up between frames that the guard would catch late stops LAMMPS
     itself first (lost atoms, a pair inside the table's first point), in one line with a hint."""
 
     def __init__(self, s, run_dir, rec, *, pair, e0, e_self, m, threshold, dump_every, frames,
                  tilt, rank0, first, extra, progress, explain, unstable, stopped, every=1,
-                 last=None):
+                 last=None, thermo=None):
         self.s, self.run_dir, self.rec, self.pair = s, run_dir, rec, pair
         self.e0, self.e_self, self.m, self.threshold = e0, e_self, m, threshold
         self.dump_every, self.frames, self.tilt = dump_every, frames, tilt
@@ -167,6 +218,7 @@ class _FrameActions(ChunkActions):
         self.continues = False  # whether LAMMPS's state is its last run's, untouched since
         self.every = int(every)  # frames between checkpoints
         self.last = last  # the last checkpoint (frame, step, restart and positions files)
+        self.thermo = thermo  # THERMO_FILE open for appending (rank 0)
 
     def before_run(self, loop, k, end):
         if self.e0 is not None and not self.guarded and math.isfinite(self.threshold):
@@ -227,9 +279,12 @@ class _FrameActions(ChunkActions):
             self.last = {"checkpoint_frame": frame, "checkpoint_step": step,
                          "restart_file": restart, "positions_file": positions}
         if self.rank0:  # every frame: progress (under MPI) and the analysis read "frame"
+            # the frame's thermo first: checkpoint.json never counts a frame the record lacks
+            self.thermo.write(json.dumps([rec[k][-1] for k in THERMO_KEYS]) + "\n")
+            self.thermo.flush()
             write_json_atomic(self.run_dir / CHECKPOINT_FILE, {
                 "frame": frame, **self.last, "checkpoint_every": self.every, "e0": self.e0,
-                "wall_md": loop.wall, **rec})
+                "wall_md": loop.wall})
         if self.progress is not None:
             self.progress(frame + 1, self.frames)
 
@@ -246,13 +301,13 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
 
     Each frame interval is one LAMMPS ``run``, the first with its set-up and the others going on
     without one (``pre no``) as one long run would; every ``checkpoint_every``-th frame is a
-    checkpoint: LAMMPS writes its restart file in the run, with the neighbour lists rebuilt and
-    the atoms sorted on that step, and ``checkpoint.json`` (written at every frame: the thermo
-    so far) names it, so an interrupted run resumes from its last checkpoint, repeats the frames
-    after it, and, its set-up doing what the uninterrupted run did on that step, reproduces that
-    run bit for bit (``lammps_inputs/free_expansion.in``). A triclinic cell (``tilt``) sets up
-    at every frame: its set-ups change positions in the last bit, so a resumed run's must have a
-    twin.
+    checkpoint: LAMMPS writes its restart file in the run, with the neighbour lists rebuilt and the
+    atoms sorted on that step, and ``checkpoint.json`` (written at every frame, after its thermo is
+    appended to :data:`THERMO_FILE`) names it, so an interrupted run resumes from its last
+    checkpoint, repeats the frames after it, and, its set-up doing what the uninterrupted run did on
+    that step, reproduces that run bit for bit (``lammps_inputs/free_expansion.in``). A triclinic
+    cell (``tilt``) sets up at every frame: its set-ups change positions in the last bit, so a
+    resumed run's must have a twin.
 
     Parameters
     ----------
@@ -340,7 +395,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
         last = {"checkpoint_frame": checkpoint_frame(ckpt),
                 **{k: ckpt.get(k) for k in ("checkpoint_step", "restart_file", "positions_file")}}
         first = last["checkpoint_frame"] + 1  # the frames after the checkpoint are run again
-        rec = {k: list(ckpt[k][:first]) for k in ("step", "pe", "ke", "press")}
+        rec = read_thermo(run_dir, ckpt, first)
         wall_md = float(ckpt["wall_md"])  # the MD time of the sessions before (all of them)
         if rank0:
             # frames up to the checkpoint still binary (the analysis process was killed with
@@ -355,7 +410,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
                  + pair.commands(check_table))
     else:
         first, ckpt = 0, None
-        rec = {k: [] for k in ("step", "pe", "ke", "press")}
+        rec = {k: [] for k in THERMO_KEYS}
         wall_md = 0.0
         lines = (setup_commands(run_dir, x, v, box_lo, box_hi, pair, tilt,
                                 prepared=pair_prepared, check=check_table) if rank0 else [])
@@ -386,6 +441,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
         extra["np"] = s.nprocs
         if collective:
             lines += fill_template("mpi", {"check_every": max(1, min(int(dump_every), 10))})
+        thermo = None
         try:
             s.shared_commands(lines)
             held = s.lmp.extract_global("ntimestep")
@@ -397,6 +453,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
                 with np.load(run_dir / ckpt["positions_file"]) as z:
                     s.set_positions(z["x"])
             terr = pair.measured_error(run_dir) if rank0 and check_table else {}
+            thermo = _open_thermo(run_dir, rec) if rank0 else None
             frame_actions = _FrameActions(
                 s, run_dir, rec, pair=pair, e0=ckpt["e0"] if ckpt else None, e_self=e_self,
                 m=pair.m,
@@ -407,7 +464,7 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
                     step, step * dt, what, dt, h, rho_max, v_max), step),
                 stopped=lambda step, what: InstabilityError(
                     f"the run stopped at step {step} (t = {step * dt:g}): {what}", step),
-                every=every, last=last)
+                every=every, last=last, thermo=thermo)
             with ChunkLoop(s, done=ckpt["checkpoint_step"] if ckpt else 0, wall=wall_md,
                            stop=stop, collective=collective) as loop:
                 loop.run([(frame, frame * dump_every) for frame in range(first, frames)],
@@ -418,6 +475,8 @@ def run_free_expansion(run_dir, x, v, box_lo, box_hi, *, pair: TableSpec | Lepto
                 extra["atoms_per_rank_end"] = s.atoms_per_rank()
         finally:
             s.close_dumps()
+            if thermo is not None:
+                thermo.close()
             if rank0 and not binary_frames:
                 finalize_dump(run_dir, n)
     # this session's times (a resumed run's checkpoint carries the MD time of all before it)

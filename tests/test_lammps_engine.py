@@ -8,8 +8,8 @@ from pyspam.analysis import frame_quantities
 from pyspam.errors import LammpsError, ParameterError
 from pyspam.kernels import Lucy
 from pyspam.lammps_engine import (CHECKPOINT_FILE, CHECKPOINT_RESTARTS, DUMP_FILE, INPUT_FILE,
-                                  LOG_FILE, checkpoint_interval, fill_template, load_lammps,
-                                  run_free_expansion, sort_interval)
+                                  LOG_FILE, THERMO_FILE, checkpoint_interval, fill_template,
+                                  load_lammps, run_free_expansion, sort_interval)
 from pyspam.scenes import FreeExpansion
 from pyspam.pair_spec import TableSpec
 
@@ -224,9 +224,75 @@ def test_a_checkpoint_whose_restart_file_holds_another_step_is_refused(tmp_path)
     run(tmp_path, st.x, st.v, st.box_lo, st.box_hi, dump_every=7, frames=4)
     path = tmp_path / CHECKPOINT_FILE
     ckpt = json.loads(path.read_text())
-    ckpt.update(frame=1, checkpoint_step=7, **{k: ckpt[k][:2] for k in ("step", "pe", "ke",
-                                                                         "press")})
+    ckpt.update(frame=1, checkpoint_frame=1, checkpoint_step=7)
     path.write_text(json.dumps(ckpt))  # frame 1's checkpoint, naming frame 3's restart file
+    thermo = (tmp_path / THERMO_FILE).read_bytes()
     with pytest.raises(LammpsError, match="holds step 21, not the checkpoint's 7"):
         run_free_expansion(tmp_path, st.x, st.v, st.box_lo, st.box_hi, pair=TableSpec(Lucy(6.0)),
                            dt=0.05, dump_every=7, frames=4, resume=True)
+    assert (tmp_path / THERMO_FILE).read_bytes() == thermo  # the record kept as it was
+
+
+def thermo_rows(run_dir):
+    return [json.loads(line) for line in (run_dir / THERMO_FILE).read_text().splitlines()]
+
+
+def test_the_thermo_is_appended_a_line_a_frame_and_checkpoint_json_does_not_grow(tmp_path):
+    """Each frame appends [step, pe, ke, press] to THERMO_FILE, the run's own float64 numbers
+    bit for bit; checkpoint.json holds no per-frame lists, so rewriting it at every frame costs
+    the same at frame 40 as at frame 4 (it held the whole record once: 3.8 s of a 23 s run of
+    1001 frames, issue 17)."""
+    st = FreeExpansion(side=8).initial_state()
+    sizes = {}
+    for frames in (4, 40):
+        out = tmp_path / f"f{frames}"
+        md = run(out, st.x, st.v, st.box_lo, st.box_hi, dump_every=3, frames=frames)
+        rows = thermo_rows(out)
+        assert len(rows) == frames
+        for i, key in enumerate(("step", "pe", "ke", "press")):
+            np.testing.assert_array_equal([r[i] for r in rows], getattr(md, key), err_msg=key)
+        ckpt = json.loads((out / CHECKPOINT_FILE).read_text())
+        assert ckpt["frame"] == frames - 1 and not set(ckpt) & {"step", "pe", "ke", "press"}
+        sizes[frames] = len((out / CHECKPOINT_FILE).read_bytes())
+    assert abs(sizes[40] - sizes[4]) < 40, sizes  # digits of the frame and step numbers only
+
+
+def test_a_run_checkpointed_with_its_thermo_in_checkpoint_json_resumes_as_before(tmp_path):
+    """A run directory from before THERMO_FILE (the record's lists in checkpoint.json) resumes to
+    the same thermo, and goes on with THERMO_FILE."""
+    st = FreeExpansion(side=8).initial_state()
+    whole = run(tmp_path, st.x, st.v, st.box_lo, st.box_hi, dump_every=7, frames=6,
+                checkpoint_every=2)
+    rows = thermo_rows(tmp_path)
+    path = tmp_path / CHECKPOINT_FILE
+    ckpt = json.loads(path.read_text())
+    ckpt.update({k: [r[i] for r in rows] for i, k in enumerate(("step", "pe", "ke", "press"))})
+    path.write_text(json.dumps(ckpt, indent=1, sort_keys=True))
+    (tmp_path / THERMO_FILE).unlink()
+    again = run(tmp_path, st.x, st.v, st.box_lo, st.box_hi, dump_every=7, frames=6, resume=True)
+    for name in ("step", "pe", "ke", "press", "x_final"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(whole, name), err_msg=name)
+    assert thermo_rows(tmp_path) == rows
+
+
+@pytest.mark.parametrize("damage, match", [
+    ("short", "its thermo record holds 3 frames, not the 5 up to the checkpoint"),
+    ("garbled", "line 2 of .* is not a frame's thermo"),
+    ("missing", "is missing")])
+def test_a_resume_whose_thermo_record_is_damaged_is_refused_and_loses_nothing(tmp_path, damage,
+                                                                             match):
+    st = FreeExpansion(side=8).initial_state()
+    run(tmp_path, st.x, st.v, st.box_lo, st.box_hi, dump_every=7, frames=6, checkpoint_every=2)
+    path = tmp_path / THERMO_FILE
+    lines = path.read_text().splitlines(keepends=True)
+    if damage == "missing":
+        path.unlink()
+    else:
+        path.write_text("".join(lines[:3]) if damage == "short"
+                        else lines[0] + "[1, 2\n" + "".join(lines[2:]))
+    kept = {f: (tmp_path / f).read_bytes() for f in (CHECKPOINT_FILE, DUMP_FILE)}
+    kept_thermo = path.read_bytes() if path.exists() else None
+    with pytest.raises(LammpsError, match=match):
+        run(tmp_path, st.x, st.v, st.box_lo, st.box_hi, dump_every=7, frames=6, resume=True)
+    assert {f: (tmp_path / f).read_bytes() for f in kept} == kept
+    assert (path.read_bytes() if path.exists() else None) == kept_thermo
