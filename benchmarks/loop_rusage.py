@@ -42,7 +42,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from overhead import PYSPAM  # this directory's
+from overhead import BARE, PYSPAM  # this directory's: the replay is overhead.py's
 
 #: the thread's rusage summed over LAMMPS ``run`` commands, printed as one JSON line at the end
 PROBE = r"""
@@ -75,18 +75,12 @@ print(json.dumps(T), file=sys.stderr, flush=True)
 import os; os._exit(rc)  # as cli.console ends
 """
 
-REPLAY_PROBE = PROBE + r"""
-import ctypes, importlib.metadata
-for f in importlib.metadata.files("mpich") or ():
-    if str(f).endswith("libmpi.so.12"):
-        ctypes.CDLL(str(f.locate()), mode=ctypes.RTLD_GLOBAL)
-from lammps import lammps
-lmp = lammps(cmdargs=["-screen", "none", "-nocite", "-log", "log.replay"])
-for line in open("replay.in"):
+#: overhead.py's bare program, its input given line by line with the rusage taken around the runs
+assert "lmp.file(sys.argv[1])\n" in BARE, "overhead.BARE changed: adapt REPLAY_PROBE"
+REPLAY_PROBE = PROBE + BARE.replace("lmp.file(sys.argv[1])\n", r"""
+for line in open(sys.argv[1]):
     timed(lmp.command, line.rstrip("\n"))
-lmp.close()
-print(json.dumps(T), file=sys.stderr, flush=True)
-"""
+""") + "print(json.dumps(T), file=sys.stderr, flush=True)\n"
 
 
 def run_one(kind: str, env_extra: dict, bare: Path, work: Path) -> dict:
@@ -98,7 +92,7 @@ def run_one(kind: str, env_extra: dict, bare: Path, work: Path) -> dict:
         frames = bare / "frames"  # the replay's binary frames, which nothing converts
         shutil.rmtree(frames, ignore_errors=True)
         frames.mkdir()
-        cmd, cwd = [sys.executable, "-c", REPLAY_PROBE], bare
+        cmd, cwd = [sys.executable, "-c", REPLAY_PROBE, "replay.in", "log.replay"], bare
     proc = subprocess.run(cmd, cwd=cwd, env=env, stdout=subprocess.DEVNULL,
                           stderr=subprocess.PIPE, text=True)
     if proc.returncode:
