@@ -18,10 +18,10 @@ Parallel runs: ``threads`` > 1 switches on LAMMPS's OpenMP styles (``package omp
 in-process. When Python itself runs under ``mpiexec`` (``pyspam expand --np K`` starts
 :mod:`pyspam.mpi_worker` that way), every rank runs :func:`run_free_expansion` with the same
 arguments and LAMMPS decomposes the box among them; rank 0 alone writes the Python-side files
-(``in.lammps``, ``checkpoint.json``, the data and table files, the dump's final name), the commands
-it alone can build reach the other ranks through LAMMPS's own ``include`` (read on rank 0 and
-broadcast), and every collective call (thermo, gathers, variables) is made by all ranks in the same
-order.
+(``in.lammps``, ``checkpoint.json`` and the thermo record, the data and table files, the dump's
+final name), the commands it alone can build reach the other ranks through LAMMPS's own
+``include`` (read on rank 0 and broadcast), and every collective call (thermo, gathers,
+variables) is made by all ranks in the same order.
 """
 
 from __future__ import annotations
