@@ -151,7 +151,13 @@ def sort_interval(dump_every: int) -> int:
 
 @dataclass
 class LammpsRecord:
-    """What a LAMMPS run returns: per-frame thermo (float64), final state, timings, table error."""
+    """What a LAMMPS run returns: per-frame thermo (float64), final state, timings, table error.
+
+    ``ke`` is summed here in id order, so a resumed run's is the uninterrupted run's bit for bit;
+    ``press`` is LAMMPS's own, whose sums can differ in the last bit after a resume (4 of the 156
+    frames after a resume at frame 100 of 256, N = 4096, at 6934403 as at 460cc61). ``press`` is
+    not in ``results.h5``, whose series (``E_total_md``, from ``pe`` and ``ke``, among them) a
+    resume reproduces bit for bit."""
 
     step: np.ndarray
     pe: np.ndarray
