@@ -57,3 +57,36 @@ def test_one_kept_worker_serves_every_kind_of_run(tmp_path):
         assert worker._proc.pid == pid  # the same process throughout
         files.add(len(os.listdir(f"/proc/{pid}/fd")))
     assert len(files) == 1
+
+
+def test_a_killed_run_of_many_frames_resumes_bit_for_bit(tmp_path):
+    """Past the default suite's resumes (N up to 784, 41 frames): N = 4096 in 257 frames of 10
+    steps, whose checkpoints come every 100 frames, killed (SIGKILL) once it has recorded frame
+    150 and resumed from its last checkpoint: results.h5 and the dump are the uninterrupted
+    run's bit for bit, and so are the thermo record's step, pe and ke (LAMMPS's own pressure may
+    differ in the last bit: :class:`pyspam.lammps_engine.LammpsRecord`)."""
+    import json
+    import subprocess
+    import sys
+
+    from helpers import assert_identical_runs, run_here, wait_for_frames
+    from pyspam.lammps_engine import THERMO_FILE
+
+    args = ["expand", "--side", 64, "--t-end", 1.0, "--frames", 257, "--quiet"]
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert run_here(*args, "--out", whole).returncode == 0
+    proc = subprocess.Popen([sys.executable, "-m", "pyspam.cli", *map(str, args), "--out",
+                             str(cut)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wait_for_frames(cut, 150, proc)
+    proc.kill()
+    proc.wait()
+    ckpt = json.loads((cut / "checkpoint.json").read_text())
+    assert ckpt["checkpoint_every"] == 100 and ckpt["checkpoint_frame"] < ckpt["frame"] < 256
+    p = run_here("expand", "--resume", cut, "--quiet")
+    assert p.returncode == 0, p.stderr
+    assert_identical_runs(cut, whole)
+
+    def record(run_dir):
+        return [json.loads(line)[:3] for line in (run_dir / THERMO_FILE).read_text().splitlines()]
+
+    assert record(cut) == record(whole) and len(record(whole)) == 257
