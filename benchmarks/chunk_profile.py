@@ -10,7 +10,8 @@ drawn at random (``--seed``), each in a fresh process:
 - ``lines``: the same line by line (``lmp.command``) in a Python that has imported numpy and
   ``pyspam.runs`` first (the pipeline's process without the pipeline);
 - ``work``: ``lines`` with, after each chunk, what the pipeline does there: the velocities
-  gathered and summed, the thermo read, a JSON record of the frames so far written and renamed;
+  gathered and summed, the thermo read and appended to a record as one JSON line, a small JSON
+  record of the frame written and renamed;
 - ``numpy``, ``passive``, ``probe`` (with ``--modes``): the replay, each with one thing of the
   pipeline's process added: numpy imported first; ``OMP_WAIT_POLICY=passive`` in the
   environment (which ``load_lammps`` sets); a throw-away LAMMPS instance started and closed
@@ -51,18 +52,20 @@ from overhead import BARE, LOOP, PYSPAM  # this directory's: the replay is overh
 assert "lmp.file(sys.argv[1])\n" in BARE, "overhead.BARE changed: adapt LINES"
 LINES = "import json, os\nimport numpy as np, pyspam.runs  # noqa: F401\n" + BARE.replace(
     "lmp.file(sys.argv[1])\n", r"""
-rec, n = {"ke": [], "pe": [], "step": []}, None
+n, frame, thermo = None, 0, open("thermo.jsonl", "w")
 for line in open(sys.argv[1]):
     lmp.command(line.rstrip("\n"))
     if sys.argv[3] == "work" and line.startswith("run ") and not line.startswith("run 0"):
         n = n or lmp.get_natoms()
         v = np.ctypeslib.as_array(lmp.gather_atoms("v", 1, 3), shape=(3 * n,))
-        rec["ke"].append(0.5 * float(np.sum(v * v)))
-        rec["pe"].append(lmp.get_thermo("pe"))
-        rec["step"].append(lmp.get_thermo("step"))
+        ke = 0.5 * float(np.sum(v * v))
+        thermo.write(json.dumps([lmp.get_thermo("step"), lmp.get_thermo("pe"), ke,
+                                 lmp.get_thermo("press")]) + "\n")
+        thermo.flush()
         with open(".record.tmp", "w") as out:
-            out.write(json.dumps(rec, indent=1, sort_keys=True))
+            out.write(json.dumps({"frame": frame, "wall_md": 0.0}, indent=1, sort_keys=True))
         os.replace(".record.tmp", "record.json")
+        frame += 1
 """)
 #: ``numpy`` and ``probe``: the replay after one thing the pipeline's process does first
 assert "lmp = lammps(" in BARE, "overhead.BARE changed: adapt PROBE"
