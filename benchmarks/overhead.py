@@ -117,6 +117,18 @@ def stolen() -> float:
     return int(fields[8]) / os.sysconf("SC_CLK_TCK") if len(fields) > 8 else 0.0
 
 
+def machine() -> str:
+    """The processor as ``/proc/cpuinfo`` names it (its first core), with the number of cores:
+    these VMs come in kinds whose whole-process ratios differ (family 23 and 25 of AMD's EPYC so
+    far), which the model name alone ("AMD EPYC") does not tell apart."""
+    info = {}
+    for line in Path("/proc/cpuinfo").read_text().split("\n\n", 1)[0].splitlines():
+        key, _, value = line.partition(":")
+        info[key.strip()] = value.strip()
+    return (f"{info.get('model name', '?')} family {info.get('cpu family', '?')} model "
+            f"{info.get('model', '?')}, {os.cpu_count()} cores")
+
+
 def timed(cmd, cwd, env=None) -> dict:
     load0, steal0 = os.getloadavg()[0], stolen()
     tic = time.perf_counter()
@@ -226,7 +238,8 @@ def main(argv=None) -> int:
     print(f"\nN = {n}, pyspam expand --quiet {shlex.join(extra)}, {args.pairs} rounds after a "
           f"warm-up, each in an order drawn at random (seed {args.seed}); load "
           f"{min(loads):.2f}-{max(loads):.2f}; cores' time stolen by the host "
-          f"{min(steal):.1%}-{max(steal):.1%} of a process's wall time (all cores)\n")
+          f"{min(steal):.1%}-{max(steal):.1%} of a process's wall time (all cores); "
+          f"{machine()}\n")
     what = " ".join(["pyspam expand --quiet", *map(shlex.quote, extra)])
     names = {"pyspam": f"`{what}`", "other": f"the same from {args.compare}",
              "after": "the same, the analysis after the MD (`concurrent_analysis=False`)",
@@ -252,7 +265,8 @@ def main(argv=None) -> int:
         print(f"| {names[w]} | " + " | ".join(cells) + " |")
     if args.json:
         Path(args.json).write_text(json.dumps({"n": n, "extra": extra, "rows": rows,
-                                               "warm": warm, "run": attrs}, indent=1))
+                                               "warm": warm, "run": attrs,
+                                               "machine": machine()}, indent=1))
     if not args.keep:
         shutil.rmtree(work, ignore_errors=True)
     return 0
