@@ -54,6 +54,44 @@ BALANCE_THRESHOLD = 1.05
 SHARED_INPUT = "shared_commands.in"
 
 
+#: how many times a waiting OpenMP thread (``--threads``) polls before it sleeps: libgomp's
+#: ``GOMP_SPINCOUNT``, with ``OMP_WAIT_POLICY=passive`` (:func:`omp_wait_environment`)
+OMP_SPIN_COUNT = "10000"
+
+
+def omp_wait_environment(env) -> dict:
+    """The OpenMP wait settings pyspam adds to the environment ``env`` before LAMMPS's libgomp
+    loads (they matter to ``--threads`` runs only: the /omp styles).
+
+    ``OMP_WAIT_POLICY=passive`` unless ``env`` sets it, and with it, unless ``env`` sets either
+    variable, ``GOMP_SPINCOUNT=`` :data:`OMP_SPIN_COUNT`: a thread waiting at a barrier polls a
+    short while, then sleeps. Measured with ``--threads 2`` at N = 16384 on two cores of these
+    VMs (``benchmarks/omp_wait.py``; benchmarks/RESULTS.md, session 23):
+
+    - Sleeping at once (passive alone) made the whole run 1.23x bare LAMMPS's with libgomp's own
+      default (the median of 14 rounds): a wait at a barrier became a sleep and a wake-up
+      through the hypervisor. The analysis process, which runs only on a core nobody else wants,
+      fills the moments the sleeping threads leave.
+    - Polling long (libgomp's default, 300,000 polls) leaves it no such moment: its 5-6 s of CPU
+      follow the MD, and the whole run was no faster than passive's (the median of ten pairs
+      1.01). With a busy process on the other core it took 1.37-1.60x passive's time (spinning
+      threads hold a core their partner waits for).
+    - 10,000 polls: 0.93x passive's time by the median of six pairs (0.68-1.04), 1.17x bare
+      LAMMPS; with the busy process 1.04-1.08x passive's (30,000 polls: as fast when idle, but
+      1.15-1.27x with the busy process).
+
+    A poll's length is the processor's (its ``pause`` instruction), so the best count differs
+    between machines; the environment's own settings always win (``OMP_WAIT_POLICY=passive``
+    alone gives passive waiting again). LLVM's libomp reads neither ``GOMP_SPINCOUNT`` nor this
+    default; the PyPI wheel ships libgomp.
+    """
+    if "OMP_WAIT_POLICY" in env:
+        return {}
+    if "GOMP_SPINCOUNT" in env:
+        return {"OMP_WAIT_POLICY": "passive"}
+    return {"OMP_WAIT_POLICY": "passive", "GOMP_SPINCOUNT": OMP_SPIN_COUNT}
+
+
 def load_lammps():
     """Return the ``lammps.lammps`` class, with the MPI library it links to loaded first.
 
@@ -74,11 +112,8 @@ def load_lammps():
                 break
     except importlib.metadata.PackageNotFoundError:
         pass
-    # OpenMP threads (--threads) that sleep rather than spin while waiting: on a machine whose
-    # cores are shared, spinning threads lose their core and every step waits (measured in
-    # benchmarks/RESULTS.md); libgomp reads this once, when the LAMMPS library loads it below.
-    # No effect on runs without the /omp styles; OMP_WAIT_POLICY=active in the environment wins.
-    os.environ.setdefault("OMP_WAIT_POLICY", "passive")
+    # libgomp reads these once, when the LAMMPS library loads it below (omp_wait_environment)
+    os.environ.update(omp_wait_environment(os.environ))
     if libmpi is not None:
         try:
             ctypes.CDLL(str(libmpi), mode=ctypes.RTLD_GLOBAL)

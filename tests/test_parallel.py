@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from helpers import run_cli, run_here, wait_for_frames
+from pyspam.lammps_session import OMP_SPIN_COUNT, omp_wait_environment
 from pyspam.results import read_results
 from pyspam.runs import expand
 from pyspam.scenes import FreeExpansion
@@ -124,3 +125,29 @@ def test_interrupt_and_resume_under_mpi(tmp_path):
     assert np.max(np.abs(s_cut["E_total_md"] - s_whole["E_total_md"])) <= ENERGY_RTOL * e0
     for key in ENTROPIES:
         assert np.max(np.abs(s_cut[key] - s_whole[key])) <= ENTROPY_ATOL, key
+
+
+@pytest.mark.parametrize("env, policy, spins", [
+    ({}, "PASSIVE", OMP_SPIN_COUNT),
+    ({"OMP_WAIT_POLICY": "active"}, "ACTIVE", "30000000000"),  # libgomp's own count for active
+    ({"OMP_WAIT_POLICY": "passive"}, "PASSIVE", "0"),
+    ({"GOMP_SPINCOUNT": "5"}, "PASSIVE", "5"),
+], ids=["pyspam", "user-active", "user-passive", "user-spins"])
+def test_openmp_wait_settings_reach_libgomp(env, policy, spins):
+    """The wait settings of ``--threads`` runs are the ones LAMMPS's libgomp parses when it loads
+    (it prints them under ``OMP_DISPLAY_ENV=verbose``): pyspam's short poll, then sleep, by
+    default; the environment's own settings win."""
+    clean = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
+    p = subprocess.run([sys.executable, "-c", "from pyspam.lammps_session import load_lammps\n"
+                        "load_lammps()"], env={**clean, **env, "OMP_DISPLAY_ENV": "verbose"},
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert f"OMP_WAIT_POLICY = '{policy}'" in p.stderr, p.stderr
+    assert f"GOMP_SPINCOUNT = '{spins}'" in p.stderr, p.stderr
+
+
+def test_openmp_wait_environment():
+    assert omp_wait_environment({}) == {"OMP_WAIT_POLICY": "passive",
+                                        "GOMP_SPINCOUNT": OMP_SPIN_COUNT}
+    assert omp_wait_environment({"OMP_WAIT_POLICY": "active"}) == {}
+    assert omp_wait_environment({"GOMP_SPINCOUNT": "0"}) == {"OMP_WAIT_POLICY": "passive"}
