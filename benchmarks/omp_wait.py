@@ -37,7 +37,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from overhead import BARE, PYSPAM, bare_input, loop_seconds, machine, med_range, timed
+from overhead import BARE, PYSPAM, loop_seconds, machine, med_range, prepare_bare, timed
 
 WAIT_VARS = ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")
 BUILTIN = {"default": {}, "passive": {"OMP_WAIT_POLICY": "passive"},
@@ -87,11 +87,7 @@ def main(argv=None) -> int:
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if args.busy else None
     try:
         pyspam_run("default")  # the warm-up, whose in.lammps the bare run takes
-        bare_dir = work / "bare"
-        bare_dir.mkdir()
-        for f in ("initial.data", "lucy.table"):
-            shutil.copy(work / "run" / f, bare_dir / f)
-        (bare_dir / "bare.in").write_text(bare_input((work / "run/in.lammps").read_text()))
+        bare_dir = prepare_bare(work / "run", work / "bare")
         rng = random.Random(args.seed)
         rows = []
         for k in range(args.rounds):

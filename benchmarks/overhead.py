@@ -101,6 +101,18 @@ def bare_input(in_lammps: str) -> str:
     return "\n".join(lines + [f"run {steps}"]) + "\n"
 
 
+def prepare_bare(run: Path, bare_dir: Path) -> Path:
+    """``bare_dir`` made ready for bare LAMMPS: the pyspam run's data file and pair table,
+    ``bare.in`` (its ``in.lammps`` by :func:`bare_input`) and ``replay.in`` (as it ran)."""
+    bare_dir.mkdir(parents=True, exist_ok=True)
+    for f in ("initial.data", "lucy.table"):
+        shutil.copy(run / f, bare_dir / f)
+    ran = (run / "in.lammps").read_text()
+    (bare_dir / "bare.in").write_text(bare_input(ran))
+    (bare_dir / "replay.in").write_text(ran)
+    return bare_dir
+
+
 LOOP = re.compile(r"^Loop time of ([0-9.eE+-]+)", re.M)
 
 
@@ -191,12 +203,7 @@ def main(argv=None) -> int:
 
     # the warm-up pyspam run also gives the in.lammps the bare run replays
     warm, out = pyspam_run("warm")
-    bare_dir = work / "bare"
-    bare_dir.mkdir(exist_ok=True)
-    for f in ("initial.data", "lucy.table"):
-        shutil.copy(out / f, bare_dir / f)
-    (bare_dir / "bare.in").write_text(bare_input((out / "in.lammps").read_text()))
-    (bare_dir / "replay.in").write_text((out / "in.lammps").read_text())
+    bare_dir = prepare_bare(out, work / "bare")
 
     def lammps_run(name):
         """Bare LAMMPS running ``name``.in (``bare``, or ``replay``: the run's own in.lammps)."""
