@@ -23,23 +23,20 @@ def main(argv=None) -> int:
     p.add_argument("results")
     p.add_argument("--rounds", type=int, default=4)
     args = p.parse_args(argv)
-    from pyspam.analysis import default_eos
-    from pyspam.analysis_serve import _draw, _prepared_figure
+    from pyspam.analysis_serve import _draw, _prepared_figure, figure_kind
     from pyspam.kernels import Lucy
     from pyspam.plots import plot_entropy
     from pyspam.results import read_results
 
     attrs, series = read_results(args.results)
 
-    class Follower:  # what _prepared_figure reads of the analysis process's follower
-        p = {"kernel": Lucy(float(attrs["h"])), "grid": float(attrs["grid_spacing"])}
-        eos = default_eos(1.0, None)
-
+    kind = figure_kind({"kernel": Lucy(float(attrs["h"])), "grid": float(attrs["grid_spacing"]),
+                        "m": 1.0, "eos": None})  # the run's start message, as far as it matters
     fresh, again = [], []
     with tempfile.TemporaryDirectory(prefix="pyspam-figure-") as tmp:
         plot_entropy(series, Path(tmp) / "first.png", "first", n=int(attrs["N"]))  # fonts
         for _ in range(args.rounds):
-            figure = _prepared_figure(Follower, {})  # a new one each round
+            figure = _prepared_figure(kind, {})  # a new one each round
             t0 = time.perf_counter()
             _draw(figure, series, Path(tmp) / "again.png", "a title", int(attrs["N"]), 2)
             t1 = time.perf_counter()

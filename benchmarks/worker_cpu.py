@@ -10,8 +10,9 @@ the command waits for.
 
 ``--variant DIR`` runs ``DIR/.venv/bin/pyspam`` instead (from a scratch directory, as every run
 here): for instance a worktree with ``benchmarks/idle_worker.patch`` applied, whose analysis
-process does nothing until the MD ends (``git worktree add /tmp/idle HEAD && cd /tmp/idle &&
-git apply benchmarks/idle_worker.patch && python3 -m venv .venv && .venv/bin/pip install -e .``;
+process does nothing until the MD ends (the patch is c4aa928's worker: ``git worktree add
+/tmp/idle c4aa928 && cd /tmp/idle && git apply /path/to/benchmarks/idle_worker.patch && python3
+-m venv .venv && .venv/bin/pip install -e .``;
 ``overhead.py --compare /tmp/idle`` then runs it beside the others).
 
 Usage::

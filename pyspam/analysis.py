@@ -37,7 +37,7 @@ from MDAnalysis.analysis.base import AnalysisBase, Results
 from MDAnalysis.analysis.results import ResultsGroup
 
 from .dump_reader import FastDumpReader
-from .eos import EquationOfState, IsomorphicIdealGas
+from .eos import EquationOfState, default_eos
 from .errors import DumpError, ParameterError, PyspamError
 from .fields import (check_box, check_tilt, grid_fields, grid_fields_numpy, grid_shape,
                      hex_as_rectangle, particle_fields, particle_fields_pairs, particle_pairs, wrap)
@@ -51,12 +51,6 @@ __all__ = ["SERIES", "PER_FRAME", "BACKENDS", "SPAMAnalysis", "analyze_universe"
            "check_tilt",
            "grid_fields", "grid_fields_numpy", "grid_shape", "hex_as_rectangle", "particle_fields",
            "particle_fields_pairs", "particle_pairs", "wrap"]
-
-
-
-def default_eos(m: float = 1.0, eos: EquationOfState | None = None) -> EquationOfState:
-    """``eos``, or the paper's gas P = (D^2/2m) rho^2 with D = 1 and mass ``m`` if None."""
-    return IsomorphicIdealGas(D=1.0, m=m) if eos is None else eos
 
 
 def grid_entropy(fields: dict, n: int, m: float = 1.0, eos: EquationOfState | None = None) -> float:

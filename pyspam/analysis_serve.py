@@ -4,9 +4,10 @@ and the kept worker are described there).
 
 :func:`main` serves run after run: a run's ``start`` message names its dump, :func:`_serve`
 follows the frames as the pipeline reports them whole (:class:`_Follower`), hands back the
-series, then writes ``results.h5`` and the figure. The process lowers its own priority
+series, then writes ``results.h5``; its helper (:class:`_Helper`, a child forked from it) checks
+the run's pair table and draws the figure meanwhile. The process lowers its own priority
 (:func:`idle`) once nothing waits for it, and dies with the pipeline's process
-(:func:`_die_with_parent`).
+(:func:`_die_with_parent`), the helper with it.
 """
 
 from __future__ import annotations
@@ -47,7 +48,8 @@ class _Follower:
     def __init__(self, p: dict):
         import numpy as np
 
-        from .analysis import default_eos, timestep_row
+        from .analysis import timestep_row
+        from .eos import default_eos
 
         self.p = p
         self.eos = default_eos(p["m"], p["eos"])
@@ -203,35 +205,52 @@ def idle() -> None:
         pass
 
 
-def _prepared_figure(follower, figures: dict):
-    """The run's figure (:class:`pyspam.plots.EntropyFigure`), built and drawn once on stand-in
-    data while the MD runs: the draw after the MD, which the run waits for, then finds the
-    renderer's caches (fonts, the labels' mathtext, text sizes) warm: 0.11 s against
-    0.21-0.29 s fresh here (``benchmarks/figure_cost.py``). ``figures`` keeps those of earlier
-    runs by kind: one already drawn is warm, and is taken again. None if it cannot be built (the
-    real figure is then drawn fresh, and reports its own errors)."""
-    import numpy as np
-
-    from .plots import EntropyFigure
+def figure_kind(p: dict) -> tuple:
+    """The ``(entropies, grid, dim)`` of the figure a run's series will be drawn with
+    (:class:`pyspam.plots.EntropyFigure`), from its ``start`` parameters."""
+    from .eos import default_eos
     from .series import entropies_defined
 
-    p = follower.p
+    dim = int(p["kernel"].dim)
+    return (entropies_defined(default_eos(p["m"], p["eos"]), dim), p["grid"] is not None, dim)
+
+
+def _prepared_figure(kind: tuple, figures: dict):
+    """The figure of ``kind`` (:func:`figure_kind`; :class:`pyspam.plots.EntropyFigure`), built
+    and drawn once on stand-in data while the MD runs: the draw after the MD, which the run waits
+    for, then finds the renderer's caches (fonts, the labels' mathtext, text sizes) warm: 0.11 s
+    against 0.21-0.29 s fresh here (``benchmarks/figure_cost.py``). ``figures`` keeps those of
+    earlier runs by kind: one already drawn is warm, and is taken again. None if it cannot be
+    built (the real figure is then drawn fresh, and reports its own errors)."""
+    import numpy as np
+
     try:
-        dim = int(p["kernel"].dim)
-        entropies = entropies_defined(follower.eos, dim)
-        key = (entropies, p["grid"] is not None, dim)
-        if key in figures:
-            return figures[key]
-        figure = EntropyFigure(*key)
+        from .plots import EntropyFigure
+
+        if kind in figures:
+            return figures[kind]
+        figure = EntropyFigure(*kind)
         t = np.linspace(0.0, 2.0, 41)  # the default run's range, so that tick labels repeat
-        s = np.linspace(-0.5, 0.6, 41) if entropies else np.full(41, np.nan)
-        stand_in = {"t_over_tau": t, "S_lab": s, "S_lag": s, "S_grid": s if p["grid"] is not None
+        s = np.linspace(-0.5, 0.6, 41) if kind[0] else np.full(41, np.nan)
+        stand_in = {"t_over_tau": t, "S_lab": s, "S_lag": s, "S_grid": s if kind[1]
                     else np.full(41, np.nan), "E_internal": t, "K_lab": t, "K_comoving": t}
         with tempfile.TemporaryDirectory(prefix="pyspam-figure-") as tmp:
             figure.draw(stand_in, Path(tmp) / "warm-up.png", "warm-up")
-        figures[key] = figure
+        figures[kind] = figure
         return figure
     except Exception:  # only a preparation
+        return None
+
+
+def _check_table(table: dict | None):
+    """The run's pair table checked (:meth:`pyspam.pair_spec.TableSpec.check`), or None if there
+    is none to check or the check failed (the pipeline then checks it itself, and meets the error
+    there)."""
+    if table is None:
+        return None
+    try:
+        return table["spec"].check(table["run_dir"])
+    except Exception:
         return None
 
 
@@ -243,6 +262,175 @@ def _draw(figure, series, path, title, n, dim):
     if figure is not None and EntropyFigure.kind_of(series, dim) == figure.kind:
         return figure.draw(series, path, title, n=n)
     return plot_entropy(series, path, title, n=n, dim=dim)
+
+
+class _HelperFailed(Exception):
+    """The helper's own error drawing the figure (its type and message, on one line)."""
+
+
+class _Helper:
+    """The worker's helper: a child forked from the worker once numpy alone is imported, which
+    does a run's two jobs that need no frame, the pair table's check and the figure (prepared on
+    stand-in data while the MD runs, drawn with the series after it), while the worker imports
+    MDAnalysis and numba and analyses the frames. When both cores are free of the MD (a short
+    run's end; a ``--threads`` run's, whose analysis waits for the MD's cores), the two go side
+    by side rather than one after the other: matplotlib's import and the figure's warm-up draw
+    were 0.9-1.0 s of a short run's wait, and the table check 0.25 s (issue 17). Forked, it
+    starts with the worker's numpy and SCHED_IDLE, and dies with the worker (PR_SET_PDEATHSIG).
+    Dead, it leaves both jobs to the worker, as before it existed; the pipeline itself checks a
+    table the worker reports unchecked.
+
+    Messages, pickled over a pipe each way: ``("prepare", {"table", "kind"})`` at a run's start,
+    answered by ``("table", error dict or None)`` once checked; ``("draw", {...})`` after the
+    MD, answered by ``("drawn", None)`` or ``("error", text)``."""
+
+    def __init__(self):
+        down_r, down_w = os.pipe()
+        up_r, up_w = os.pipe()
+        worker = os.getpid()
+        pid = os.fork()
+        if pid == 0:  # the helper: never returns into the worker's code
+            code = 1
+            try:
+                os.close(down_w)
+                os.close(up_r)
+                code = _helper_main(worker, down_r, up_w)
+            finally:
+                os._exit(code)
+        os.close(down_r)
+        os.close(up_w)
+        self.pid = pid
+        self._to = os.fdopen(down_w, "wb")
+        self._from = os.fdopen(up_r, "rb")
+        self._owed: list[str] = []  # the replies not read yet, in order
+        self.alive = True
+
+    def _send(self, msg) -> bool:
+        if not self.alive:
+            return False
+        try:
+            pickle.dump(msg, self._to, protocol=pickle.HIGHEST_PROTOCOL)
+            self._to.flush()
+            return True
+        except OSError:
+            self.alive = False
+            return False
+
+    def _receive(self, kind: str | None):
+        """The owed reply of ``kind`` (those before it read and dropped), or None if there is
+        none or the helper has died."""
+        while self._owed:
+            owed = self._owed.pop(0)
+            try:
+                msg = pickle.load(self._from)
+            except (EOFError, pickle.UnpicklingError, OSError):
+                self.alive = False
+                self._owed.clear()
+                return None
+            if owed == kind:
+                return msg
+        return None
+
+    def prepare(self, params: dict) -> bool:
+        """Give it a run's jobs (``params``: the run's ``start`` message); False if it is dead."""
+        self._receive(None)  # what a failed run left unread
+        if self._send(("prepare", {"table": params.get("table"), "kind": figure_kind(params)})):
+            self._owed.append("table")
+            return True
+        return False
+
+    def table_error(self):
+        """The run's table check (:func:`_check_table`), or None."""
+        msg = self._receive("table")
+        return None if msg is None else msg[1]
+
+    def draw(self, arg: dict) -> bool:
+        """Have it draw the figure now (:func:`_draw`'s arguments, by name); False if dead."""
+        if self._send(("draw", arg)):
+            self._owed.append("drawn")
+            return True
+        return False
+
+    def drawn(self) -> bool:
+        """Wait for the figure :meth:`draw` asked for: True once it is written, False if the
+        helper died first (the worker draws it then); :class:`_HelperFailed` if drawing failed."""
+        msg = self._receive("drawn")
+        if msg is None:
+            return False
+        if msg[0] == "error":
+            raise _HelperFailed(msg[1])
+        return True
+
+
+def _helper_main(worker: int, fd_in: int, fd_out: int) -> int:
+    """The helper's loop (:class:`_Helper`), in the child forked from the worker ``worker``."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != worker:  # the worker ended before the prctl
+        return 0
+    null = os.open(os.devnull, os.O_RDWR)  # the pipeline's pipes are the worker's alone: its
+    os.dup2(null, 0)                        # end of input, its death, must not wait for this
+    os.dup2(null, 1)
+    os.close(null)
+    inp, out = os.fdopen(fd_in, "rb"), os.fdopen(fd_out, "wb")
+
+    def reply(msg):
+        pickle.dump(msg, out, protocol=pickle.HIGHEST_PROTOCOL)
+        out.flush()
+
+    try:  # matplotlib, while the worker imports MDAnalysis and numba
+        from . import plots  # noqa: F401
+    except Exception:  # the figure reports its own error when it is drawn
+        pass
+    figures: dict = {}
+    figure = None
+    while True:
+        try:
+            kind, arg = pickle.load(inp)
+        except EOFError:
+            return 0
+        if kind == "prepare":
+            reply(("table", _check_table(arg["table"])))
+            figure = _prepared_figure(arg["kind"], figures)
+        elif kind == "draw":
+            try:
+                _draw(figure, **arg)
+                reply(("drawn", None))
+            except Exception as exc:
+                reply(("error", f"{type(exc).__name__}: {' '.join(str(exc).split())}"))
+        else:
+            return 0
+
+
+class _Resources:
+    """What the worker keeps from run to run: its helper (:class:`_Helper`, forked at the first
+    run) and the figures it prepared itself (those its helper did not)."""
+
+    def __init__(self):
+        self.helper: _Helper | None = None
+        self.figures: dict = {}
+        self._ready = False
+
+    def ready(self) -> None:
+        """Once nothing waits for this process (the initial state handed over, or a run's start
+        read): SCHED_IDLE, the helper forked, then the analysis's imports, at once rather than
+        after the pipeline's ``start`` (0.1-0.2 s later; issue 17)."""
+        idle()
+        if self._ready:
+            return
+        self._ready = True
+        try:
+            self.helper = _Helper()
+        except OSError:  # no fork (memory, limits): the worker does the helper's jobs
+            self.helper = None
+        from . import analysis  # noqa: F401  (MDAnalysis, the compiled sums)
+
+    def live_helper(self) -> _Helper | None:
+        return self.helper if self.helper is not None and self.helper.alive else None
 
 
 def main() -> int:
@@ -261,7 +449,7 @@ def main() -> int:
     # asks for first, while the imports the analysis needs can follow it (the MD takes longer)
     import numpy  # noqa: F401  (what the initial state and every run need)
 
-    figures: dict = {}  # the figures prepared so far, by kind: a later run's draw finds them warm
+    resources = _Resources()
     while True:
         try:
             kind, params = pickle.load(inp)
@@ -270,32 +458,31 @@ def main() -> int:
                     reply(("state", params.initial_state()))
                 except Exception as exc:  # the pipeline computes it again and reports the error
                     reply(("error", f"{type(exc).__name__}: {exc}", 0))
+                resources.ready()
                 kind, params = pickle.load(inp)
         except EOFError:
             return 0
         if kind != "start":
             return 0
-        idle()  # from here on nothing waits for this process: let LAMMPS have the cores it wants
-        if not _serve(params, inp, reply, figures):
+        resources.ready()  # from here on nothing waits for this process: LAMMPS has the cores
+        if not _serve(params, inp, reply, resources):
             return 0
 
 
-def _serve(params: dict, inp, reply, figures: dict) -> bool:
+def _serve(params: dict, inp, reply, resources: _Resources) -> bool:
     """One run's analysis (``params`` from :meth:`ConcurrentAnalysis.start`), up to its
     results file and figure; False if the input ended or said ``exit`` before."""
-    # the imports, paid while LAMMPS runs (once: a later run finds them loaded)
-    from . import analysis  # noqa: F401  (MDAnalysis, the compiled sums)
     from .results import write_results
     from .runs import package_versions
 
+    helper = resources.live_helper()  # its jobs first: they need no frame
+    if helper is not None and not helper.prepare(params):
+        helper = None
     follower = _Follower(params)
-    table_error = None
-    if params.get("table") is not None:  # the run's table check, beside its MD
-        try:
-            table_error = params["table"]["spec"].check(params["table"]["run_dir"])
-        except Exception:  # the pipeline checks it itself, and meets the error there
-            table_error = None
-    figure = _prepared_figure(follower, figures)
+    figure = table_error = None
+    if helper is None:  # its jobs here: the run's table check beside its MD, the figure
+        table_error = _check_table(params.get("table"))
+        figure = _prepared_figure(figure_kind(params), resources.figures)
     try:
         while True:
             try:
@@ -310,18 +497,24 @@ def _serve(params: dict, inp, reply, figures: dict) -> bool:
                 if follower.error is not None:
                     reply(("error", follower.error, len(follower.rows)))
                 else:
+                    if helper is not None:
+                        table_error = helper.table_error()
                     reply(("series", {"series": follower.series(), "table_error": table_error,
                                       "versions": package_versions()}))
             elif kind == "write":
+                draw = {"series": arg["series"], "path": arg["plot_path"],
+                        "title": arg["title"], "n": arg["n"], "dim": arg["dim"]}
                 try:
+                    drawing = helper is not None and helper.draw(draw)  # beside the file
                     path = write_results(arg["path"], arg["attrs"], arg["series"], force=True,
                                          units=arg["units"])
-                    _draw(figure, arg["series"], arg["plot_path"], arg["title"], arg["n"],
-                          arg["dim"])
+                    if not (drawing and helper.drawn()):
+                        _draw(figure, **draw)
                     reply(("written", str(path)))
                 except Exception as exc:
-                    reply(("error", f"writing the results: {type(exc).__name__}: "
-                                    f"{' '.join(str(exc).split())}", len(follower.rows)))
+                    what = (str(exc) if isinstance(exc, _HelperFailed) else
+                            f"{type(exc).__name__}: {' '.join(str(exc).split())}")
+                    reply(("error", f"writing the results: {what}", len(follower.rows)))
                 return True
             else:
                 return False

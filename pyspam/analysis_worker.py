@@ -16,8 +16,11 @@ attributes the pipeline adds. When LAMMPS dumps binary frames (:mod:`pyspam.dump
 worker appends each to the text dump (compiled, :mod:`pyspam.text_frame`: LAMMPS's bytes), so
 that the text dump is formatted on the core the MD leaves free, and analyses it from the frame's
 doubles (:func:`pyspam.dump_reader.set_frame`, the function the text reader fills its Timesteps
-with: the same float32 numbers as the text read back, tested). It also checks the run's pair
-table (:meth:`pyspam.pair_spec.TableSpec.check`) and builds the run's figure while the MD runs.
+with: the same float32 numbers as the text read back, tested). Its helper, a child it forks with
+numpy alone imported (:class:`pyspam.analysis_serve._Helper`), checks the run's pair table
+(:meth:`pyspam.pair_spec.TableSpec.check`) and prepares the run's figure while the MD runs, and
+draws it while the worker writes ``results.h5``: two streams of work rather than one, for the
+moments both cores are free of the MD (a short run's end, a ``--threads`` run's).
 
 The two processes talk through the worker's stdin and stdout (pickled tuples); the worker's
 stderr goes to a temporary file whose last line a failure quotes. The worker runs in its own

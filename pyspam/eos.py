@@ -277,3 +277,8 @@ def make_eos(name: str = "ideal", *, dim: int = 2, gamma: float | None = None, c
     if not g > 1.0:
         raise ParameterError("gamma", "> 1 (--eos isothermal is gamma = 1)", gamma)
     return Polytrope(K=c0 * c0 / (g * rho0 ** (g - 1.0)), gamma=g)
+
+
+def default_eos(m: float = 1.0, eos: EquationOfState | None = None) -> EquationOfState:
+    """``eos``, or the paper's gas P = (D^2/2m) rho^2 with D = 1 and mass ``m`` if None."""
+    return IsomorphicIdealGas(D=1.0, m=m) if eos is None else eos

@@ -112,11 +112,15 @@ class EntropyFigure:
 
 def save_figure(fig, path, close: bool = True) -> Path:
     """Save ``fig`` as a PNG under a temporary name, rename it to ``path`` and close it (unless
-    ``close`` is false)."""
+    ``close`` is false). A failure leaves no temporary file behind."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.png")
-    fig.savefig(tmp)
-    if close:
-        plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        fig.savefig(tmp)
+        if close:
+            plt.close(fig)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return path

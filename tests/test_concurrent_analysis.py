@@ -388,3 +388,75 @@ def test_the_worker_yields_in_the_pipelines_session(tmp_path):
         assert os.sched_getscheduler(pid) == os.SCHED_IDLE
     finally:
         w.close()
+
+
+def _helpers(worker: int) -> list[int]:
+    """The worker's helper (pyspam.analysis_serve._Helper): its children forked from it."""
+    return _children(worker)
+
+
+def _gone(pid: int, seconds: float = 2.0) -> bool:
+    t0 = time.time()
+    while time.time() - t0 < seconds:
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                if fh.read().rsplit(")", 1)[1].split()[0] == "Z":
+                    return True
+        except FileNotFoundError:
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def test_the_helper_checks_and_draws_and_a_dead_one_leaves_both_to_the_worker(tmp_path):
+    """The worker's helper, forked from it at its first run, checks the pair table and draws the
+    figure while the worker analyses: one helper, under SCHED_IDLE, kept with the worker. Killed,
+    it leaves both jobs to the worker: the next run's results, table errors and figure are those
+    of a run analysed after the MD. Killed with the worker, it ends too (PR_SET_PDEATHSIG)."""
+    from pyspam import analysis_worker
+
+    scene = FreeExpansion(side=12, t_end=0.25, frames=5)
+    expand(FreeExpansion(side=10, t_end=0.2, frames=3), tmp_path / "first")
+    (kept,) = analysis_worker._IDLE
+    (helper,) = _helpers(kept._proc.pid)
+    assert os.sched_getscheduler(helper) == os.SCHED_IDLE
+    with_helper = expand(scene, tmp_path / "with")
+    assert _helpers(kept._proc.pid) == [helper]  # the same one, kept
+    os.kill(helper, signal.SIGKILL)
+    assert _gone(helper)
+    without = expand(scene, tmp_path / "without")
+    assert [w._proc.pid for w in analysis_worker._IDLE] == [kept._proc.pid]
+    assert _helpers(kept._proc.pid) == []  # not forked again: the worker does its jobs
+    after = expand(scene, tmp_path / "after", concurrent_analysis=False)
+    table = [k for k in after.attrs if k.startswith("table_")]
+    assert len(table) >= 5
+    for name, run in (("with", with_helper), ("without", without)):
+        assert run.attrs["analysis_beside_md"]
+        _same(run.series, after.series)
+        assert all(run.attrs[k] == after.attrs[k] for k in table), name
+        assert ((tmp_path / name / "entropy.png").read_bytes()
+                == (tmp_path / "after" / "entropy.png").read_bytes()), name
+    analysis_worker._close_idle()
+    expand(scene, tmp_path / "fresh")
+    (worker,) = analysis_worker._IDLE
+    (helper,) = _helpers(worker._proc.pid)
+    worker._proc.kill()
+    worker._proc.wait()
+    assert _gone(helper), "the helper outlived its worker"
+    analysis_worker._close_idle()
+
+
+def test_a_figure_the_helper_cannot_write_is_one_error_with_the_results_kept(tmp_path):
+    """The figure's failure in the helper (here its file's name is a directory's) is the run's
+    error, on one line, after results.h5 is written, as with the analysis after the MD."""
+    from pyspam.errors import PyspamError
+
+    scene = FreeExpansion(side=10, t_end=0.2, frames=3)
+    for name, beside, error in (("beside", True, "writing the results: IsADirectoryError"),
+                                ("after", False, "Is a directory")):
+        (tmp_path / name / "entropy.png" / "in-the-way").mkdir(parents=True)
+        with pytest.raises((PyspamError, OSError)) as info:
+            expand(scene, tmp_path / name, force=True, concurrent_analysis=beside)
+        assert error in str(info.value) and "\n" not in str(info.value), name
+        assert read_results(tmp_path / name / "results.h5")[0]["complete"] == 1
+        assert [f.name for f in (tmp_path / name).glob(".entropy.png*")] == []  # no litter
