@@ -30,14 +30,29 @@ def _die_with_parent() -> None:
     mid-frame, it leaves a half-written text frame and that frame's binary file, which the
     resume's :func:`pyspam.dump_frames.complete_text_dump` cuts and formats again."""
     parent = os.environ.get(PARENT_ENV)
+    if not _die_with(None if parent is None else int(parent)):
+        os._exit(0)
+
+
+def _die_with(parent: int | None) -> bool:
+    """PR_SET_PDEATHSIG: SIGKILL for this process when its parent ends; False if ``parent``
+    (its pid, if known) has ended already, before the call."""
     try:
         import ctypes
 
         ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG = 1
     except (OSError, AttributeError):
         pass
-    if parent is not None and os.getppid() != int(parent):  # it ended before the prctl
-        os._exit(0)
+    return parent is None or os.getppid() == parent
+
+
+def _replier(out):
+    """The function that sends one reply, pickled, on the binary stream ``out``."""
+    def reply(msg):
+        pickle.dump(msg, out, protocol=pickle.HIGHEST_PROTOCOL)
+        out.flush()
+
+    return reply
 
 
 class _Follower:
@@ -364,24 +379,13 @@ class _Helper:
 
 def _helper_main(worker: int, fd_in: int, fd_out: int) -> int:
     """The helper's loop (:class:`_Helper`), in the child forked from the worker ``worker``."""
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG = 1
-    except (OSError, AttributeError):
-        pass
-    if os.getppid() != worker:  # the worker ended before the prctl
+    if not _die_with(worker):
         return 0
     null = os.open(os.devnull, os.O_RDWR)  # the pipeline's pipes are the worker's alone: its
     os.dup2(null, 0)                        # end of input, its death, must not wait for this
     os.dup2(null, 1)
     os.close(null)
-    inp, out = os.fdopen(fd_in, "rb"), os.fdopen(fd_out, "wb")
-
-    def reply(msg):
-        pickle.dump(msg, out, protocol=pickle.HIGHEST_PROTOCOL)
-        out.flush()
-
+    inp, reply = os.fdopen(fd_in, "rb"), _replier(os.fdopen(fd_out, "wb"))
     try:  # matplotlib, while the worker imports MDAnalysis and numba
         from . import plots  # noqa: F401
     except Exception:  # the figure reports its own error when it is drawn
@@ -438,12 +442,8 @@ def main() -> int:
     :func:`release`), until the end of its input or an ``exit``."""
     _die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the pipeline decides when this ends
-    inp, out = sys.stdin.buffer, sys.stdout.buffer
+    inp, reply = sys.stdin.buffer, _replier(sys.stdout.buffer)
     sys.stdout = sys.stderr  # nothing but replies on the pipe
-
-    def reply(msg):
-        pickle.dump(msg, out, protocol=pickle.HIGHEST_PROTOCOL)
-        out.flush()
 
     # nothing loaded ahead of the first message: the pipeline waits for the initial state it
     # asks for first, while the imports the analysis needs can follow it (the MD takes longer)

@@ -141,6 +141,7 @@ def test_a_bad_frame_is_reported_with_the_frames_done(tmp_path):
 
 
 def _children(pid: int) -> list[int]:
+    """The analysis processes ``pid`` started: a pipeline's worker, or a worker's helper."""
     found = []
     for d in Path("/proc").iterdir():
         if d.name.isdigit():
@@ -152,6 +153,20 @@ def _children(pid: int) -> list[int]:
             if int(stat.rsplit(")", 1)[1].split()[1]) == pid and b"analysis_serve" in cmd:
                 found.append(int(d.name))
     return found
+
+
+def _gone(pid: int, seconds: float = 2.0) -> bool:
+    """Whether ``pid`` has ended (a zombie awaiting its reaping counts) within ``seconds``."""
+    t0 = time.time()
+    while time.time() - t0 < seconds:
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                if fh.read().rsplit(")", 1)[1].split()[0] == "Z":
+                    return True
+        except FileNotFoundError:
+            return True
+        time.sleep(0.02)
+    return False
 
 
 def test_killed_analysis_is_one_line_and_its_command_redoes_it(tmp_path):
@@ -326,21 +341,9 @@ def test_a_busy_worker_dies_with_its_pipeline(tmp_path):
     time.sleep(1.0)  # the worker is computing the state
     parent.send_signal(signal.SIGKILL)
     parent.wait(timeout=30)
-    t0 = time.time()
-    while time.time() - t0 < 1.0:
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return
-        try:
-            with open(f"/proc/{pid}/stat") as fh:  # a zombie awaiting init's reaping
-                if fh.read().split()[2] == "Z":
-                    return
-        except FileNotFoundError:  # reaped meanwhile
-            return
-        time.sleep(0.02)
-    os.kill(pid, signal.SIGKILL)
-    raise AssertionError("the analysis process outlived its pipeline")
+    if not _gone(pid, 1.0):
+        os.kill(pid, signal.SIGKILL)
+        raise AssertionError("the analysis process outlived its pipeline")
 
 
 def test_a_worker_dead_before_the_run_leaves_all_to_the_pipeline(tmp_path, monkeypatch):
@@ -390,24 +393,6 @@ def test_the_worker_yields_in_the_pipelines_session(tmp_path):
         w.close()
 
 
-def _helpers(worker: int) -> list[int]:
-    """The worker's helper (pyspam.analysis_serve._Helper): its children forked from it."""
-    return _children(worker)
-
-
-def _gone(pid: int, seconds: float = 2.0) -> bool:
-    t0 = time.time()
-    while time.time() - t0 < seconds:
-        try:
-            with open(f"/proc/{pid}/stat") as fh:
-                if fh.read().rsplit(")", 1)[1].split()[0] == "Z":
-                    return True
-        except FileNotFoundError:
-            return True
-        time.sleep(0.02)
-    return False
-
-
 def test_the_helper_checks_and_draws_and_a_dead_one_leaves_both_to_the_worker(tmp_path):
     """The worker's helper, forked from it at its first run, checks the pair table and draws the
     figure while the worker analyses: one helper, under SCHED_IDLE, kept with the worker. Killed,
@@ -418,15 +403,15 @@ def test_the_helper_checks_and_draws_and_a_dead_one_leaves_both_to_the_worker(tm
     scene = FreeExpansion(side=12, t_end=0.25, frames=5)
     expand(FreeExpansion(side=10, t_end=0.2, frames=3), tmp_path / "first")
     (kept,) = analysis_worker._IDLE
-    (helper,) = _helpers(kept._proc.pid)
+    (helper,) = _children(kept._proc.pid)
     assert os.sched_getscheduler(helper) == os.SCHED_IDLE
     with_helper = expand(scene, tmp_path / "with")
-    assert _helpers(kept._proc.pid) == [helper]  # the same one, kept
+    assert _children(kept._proc.pid) == [helper]  # the same one, kept
     os.kill(helper, signal.SIGKILL)
     assert _gone(helper)
     without = expand(scene, tmp_path / "without")
     assert [w._proc.pid for w in analysis_worker._IDLE] == [kept._proc.pid]
-    assert _helpers(kept._proc.pid) == []  # not forked again: the worker does its jobs
+    assert _children(kept._proc.pid) == []  # not forked again: the worker does its jobs
     after = expand(scene, tmp_path / "after", concurrent_analysis=False)
     table = [k for k in after.attrs if k.startswith("table_")]
     assert len(table) >= 5
@@ -439,7 +424,7 @@ def test_the_helper_checks_and_draws_and_a_dead_one_leaves_both_to_the_worker(tm
     analysis_worker._close_idle()
     expand(scene, tmp_path / "fresh")
     (worker,) = analysis_worker._IDLE
-    (helper,) = _helpers(worker._proc.pid)
+    (helper,) = _children(worker._proc.pid)
     worker._proc.kill()
     worker._proc.wait()
     assert _gone(helper), "the helper outlived its worker"
