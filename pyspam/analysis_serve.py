@@ -314,8 +314,7 @@ class _Helper:
                 os._exit(code)
         os.close(down_r)
         os.close(up_w)
-        self.pid = pid
-        self._to = os.fdopen(down_w, "wb")
+        self._to = _replier(os.fdopen(down_w, "wb"))
         self._from = os.fdopen(up_r, "rb")
         self._owed: list[str] = []  # the replies not read yet, in order
         self.alive = True
@@ -324,8 +323,7 @@ class _Helper:
         if not self.alive:
             return False
         try:
-            pickle.dump(msg, self._to, protocol=pickle.HIGHEST_PROTOCOL)
-            self._to.flush()
+            self._to(msg)
             return True
         except OSError:
             self.alive = False
